@@ -156,6 +156,22 @@ class Model:
         """Pinocchio joint index of each body of :data:`BODIES` (0 for the thorax)."""
         return tuple(self.pin_model.frames[self.frame_id(b)].parentJoint for b in BODIES)
 
+    @cached_property
+    def body_support_mask(self) -> np.ndarray:
+        """(nbody, nv): 1 where a velocity coordinate moves the body of :data:`BODIES`, else 0.
+
+        Pinocchio's ``data.J`` after ``computeJointJacobians`` times row b of this mask is body b's
+        WORLD Jacobian (what ``getJointJacobian(..., WORLD)`` returns), for all bodies at once.
+        """
+        pm = self.pin_model
+        mask = np.zeros((len(BODIES), pm.nv))
+        for b, j in enumerate(self.body_joint_ids):
+            for k in pm.supports[j]:
+                if k > 0:
+                    mask[b, pm.idx_vs[k] : pm.idx_vs[k] + pm.nvs[k]] = 1.0
+        mask.setflags(write=False)
+        return mask
+
     @property
     def bundles(self) -> tuple[str, ...]:
         """Names of the muscle bundles, in the order of every per-bundle array."""
@@ -223,7 +239,8 @@ class Data:
     def __init__(self, model: Model):
         self.pin_data = model.pin_model.createData()
         self.model_hash = model.data_hash  # which model this workspace belongs to
-        self.wrap_state: dict = {}  # warm starts of the numerical wrapping, from the last evaluation
+        self.wrap_state: dict = {}  # warm starts of the reference (numpy) wrapping, from the last evaluation
+        self.paths = None  # the compiled paths' buffers and warm starts (shoulder.native.PathWorkspace), made on first use
 
 
 def load_model(

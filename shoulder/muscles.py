@@ -20,12 +20,17 @@ the line coordinates (u, p × u) of a unit force along it, on each of its end
 bodies. R (nb × nv) is then one contraction of those 6-vectors with the six
 bodies' Jacobians, and L̇ = R v.
 
-Everything is array code over all bundles: one call per obstacle type.
+Evaluation is one call of the compiled kernel per pose (:mod:`shoulder.native`):
+every world point, wrap, tangent point, length and force line of every bundle.
+``_evaluate``/``_reference_evaluate`` are the same computation in numpy, array code
+over all bundles with one call per obstacle type: the reference the tests compare
+the kernel with.
 """
 
 from __future__ import annotations
 
 import json
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
@@ -34,7 +39,7 @@ from typing import Mapping
 import numpy as np
 import pinocchio as pin
 
-from .errors import DataFileError
+from .errors import DataFileError, GeometryError
 from .hill import HillParameters
 from .wrapping import wrap_cylinder, wrap_ellipsoid, wrap_sphere
 
@@ -356,15 +361,95 @@ def _evaluate(ms: MuscleSet, R: np.ndarray, t: np.ndarray, warm: dict | None = N
     return P, seg_len, parts, tangents, wraps, inside
 
 
+def _reference_evaluate(model, data, q, *, lines: bool):
+    """The numpy reference of every path at q: (length, points, segment lengths, tangents, wraps, inside, W or None).
+
+    Slow (hundreds of numpy calls) and written to be read; the compiled kernel must agree with it.
+    """
+    ms = _require_muscles(model, data)
+    R_b, t_b, _ = _body_placements(model, data, q, jacobians=False)
+    P, seg_len, parts, tangents, wraps, inside = _evaluate(ms, R_b, t_b, data.wrap_state)
+    length = np.bincount(ms.segment_bundle, weights=seg_len, minlength=ms.n_bundles)
+    W = None
+    if lines:
+        a, b, body_a, body_b, bundle, keep = parts
+        a, b, body_a, body_b, bundle = a[keep], b[keep], body_a[keep], body_b[keep], bundle[keep]
+        d = b - a
+        norm = np.linalg.norm(d, axis=1)
+        u = np.divide(d, norm[:, None], out=np.zeros_like(d), where=norm[:, None] > 1e-12)
+        # Line coordinates of a unit force along each part, at its end (+) and at its start (−).
+        W = np.zeros((ms.n_bundles, len(ms.bodies), 6))
+        np.add.at(W, (bundle, body_b), np.concatenate([u, np.cross(b, u)], axis=1))
+        np.add.at(W, (bundle, body_a), -np.concatenate([u, np.cross(a, u)], axis=1))
+    return length, P, seg_len, tangents, wraps, inside, W
+
+
+_KERNELS: "weakref.WeakKeyDictionary[MuscleSet, object]" = weakref.WeakKeyDictionary()
+
+
+def _paths_workspace(model, data):
+    """The compiled paths' buffers of this workspace (made on first use)."""
+    ms = _require_muscles(model, data)
+    ws = data.paths
+    if ws is None or ws.muscle_set is not ms:
+        from .native import PathKernel, PathWorkspace
+
+        kernel = _KERNELS.get(ms)
+        if kernel is None:
+            kernel = _KERNELS[ms] = PathKernel(ms)
+        ws = data.paths = PathWorkspace(kernel)
+        ws.muscle_set = ms
+        ws.joints = model.body_joint_ids
+        ws.support = model.body_support_mask
+        ws.oMi = data.pin_data.oMi  # a view of the workspace's placements, valid as long as data
+    return ws
+
+
+def _evaluate_compiled(model, data, q, *, jacobians: bool):
+    """Every path at q by the compiled kernel; with ``jacobians`` also W and the bodies' Jacobians."""
+    ws = _paths_workspace(model, data)
+    pm, pd = model.pin_model, data.pin_data
+    q = np.asarray(q, float)
+    if jacobians:
+        pin.computeJointJacobians(pm, pd, q)
+    else:
+        pin.forwardKinematics(pm, pd, q)
+    oMi, H = ws.oMi, ws.body_H
+    for i, j in enumerate(ws.joints):
+        H[i] = oMi[j].homogeneous
+    failed = ws.evaluate(lines=jacobians)
+    if failed:
+        rows = np.flatnonzero(ws.wraps["ellipsoid"])
+        raise GeometryError(
+            f"the ellipsoid wrap did not converge for {failed} path segment(s) at this configuration "
+            f"(bundles {sorted({ws.muscle_set.bundles[ws.muscle_set.segment_bundle[ws.muscle_set.obstacles['ellipsoid'].segment[r]]] for r in rows})}); "
+            "the configuration is probably far outside the model's range"
+        )
+    return ws
+
+
+def _evaluate_all(model, data, q, *, jacobians: bool):
+    """(length, points, segment lengths, tangents, wraps, inside, W or None, J or None) at q, copied out."""
+    ws = _evaluate_compiled(model, data, q, jacobians=jacobians)
+    J = data.pin_data.J[None] * ws.support[:, None, :] if jacobians else None
+    return (
+        ws.length.copy(),
+        ws.points.copy(),
+        ws.segment_length.copy(),
+        {k: v.copy() for k, v in ws.tangents.items()},
+        {k: v.astype(bool) for k, v in ws.wraps.items()},
+        {k: v.astype(bool) for k, v in ws.inside.items()},
+        ws.W.copy() if jacobians else None,
+        J,
+    )
+
+
 def path_state(model, data, q) -> PathState:
     """Every bundle's path at configuration q (lengths, points, tangent points, wrap flags)."""
-    ms = _require_muscles(model, data)
-    R, t, _ = _body_placements(model, data, q, jacobians=False)
-    P, seg_len, _, tangents, wraps, inside = _evaluate(ms, R, t, data.wrap_state)
-    length = np.bincount(ms.segment_bundle, weights=seg_len, minlength=ms.n_bundles)
+    length, points, seg_len, tangents, wraps, inside, _, _ = _evaluate_all(model, data, q, jacobians=False)
     return PathState(
         length=length,
-        points=P,
+        points=points,
         tangents=MappingProxyType(tangents),
         wraps=MappingProxyType(wraps),
         inside=MappingProxyType(inside),
@@ -374,7 +459,7 @@ def path_state(model, data, q) -> PathState:
 
 def bundle_lengths(model, data, q) -> np.ndarray:
     """Musculotendon length of every bundle, (nb,) metres, in the order of ``model.bundles``."""
-    return path_state(model, data, q).length
+    return _evaluate_all(model, data, q, jacobians=False)[0]
 
 
 def line_coordinates(model, data, q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -383,24 +468,11 @@ def line_coordinates(model, data, q) -> tuple[np.ndarray, np.ndarray, np.ndarray
     W[i, b] sums, over the straight parts of bundle i that end (+) or start (−) on body b, the
     line coordinates (u, p × u) of a unit force along the part, in the world frame with moments
     about the world origin. So R[i] = Σ_b W[i, b] J_b, and a tension F_i pulls on body b with
-    the spatial force −F_i W[i, b].
+    the spatial force −F_i W[i, b]. Leaves Pinocchio's joint Jacobians at q in ``data``.
     """
-    ms = _require_muscles(model, data)
-    R_b, t_b, J = _body_placements(model, data, q, jacobians=True)
-    _, seg_len, parts, _, _, _ = _evaluate(ms, R_b, t_b, data.wrap_state)
-    a, b, body_a, body_b, bundle, keep = parts
-    a, b, body_a, body_b, bundle = a[keep], b[keep], body_a[keep], body_b[keep], bundle[keep]
-    d = b - a
-    norm = np.linalg.norm(d, axis=1)
-    u = np.divide(d, norm[:, None], out=np.zeros_like(d), where=norm[:, None] > 1e-12)
-    # Line coordinates of a unit force along each part, at its end (+) and at its start (−).
-    w_b = np.concatenate([u, np.cross(b, u)], axis=1)
-    w_a = np.concatenate([u, np.cross(a, u)], axis=1)
-    W = np.zeros((ms.n_bundles, len(ms.bodies), 6))
-    np.add.at(W, (bundle, body_b), w_b)
-    np.add.at(W, (bundle, body_a), -w_a)
-    length = np.bincount(ms.segment_bundle, weights=seg_len, minlength=ms.n_bundles)
-    return length, J, W
+    ws = _evaluate_compiled(model, data, q, jacobians=True)
+    # A body's WORLD Jacobian is the columns of Pinocchio's data.J on the joints that support it.
+    return ws.length.copy(), data.pin_data.J[None] * ws.support[:, None, :], ws.W.copy()
 
 
 def lengths_and_jacobian(model, data, q) -> tuple[np.ndarray, np.ndarray]:
@@ -408,18 +480,27 @@ def lengths_and_jacobian(model, data, q) -> tuple[np.ndarray, np.ndarray]:
 
     The moment arm of bundle i about the velocity coordinate k is −R[i, k].
     """
+    length, R, _ = lengths_jacobian_and_lines(model, data, q)
+    return length, R
+
+
+def lengths_jacobian_and_lines(model, data, q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Bundle lengths (nb,) m, the length Jacobian R (nb, nv) and the force lines W (nb, nbody, 6).
+
+    What load sharing needs at a configuration, in one evaluation: see :func:`line_coordinates` for W.
+    """
     length, J, W = line_coordinates(model, data, q)
-    return length, np.einsum("nbk,bkv->nv", W, J)
-
-
-def body_wrenches(W: np.ndarray, forces_N: np.ndarray) -> np.ndarray:
-    """Spatial forces (nbody, 6) that bundle tensions ``forces_N`` (nb,) apply to each body (world, about the origin)."""
-    return -np.einsum("n,nbk->bk", np.asarray(forces_N, float), W)
+    return length, W.reshape(len(W), -1) @ J.reshape(-1, J.shape[-1]), W
 
 
 def length_jacobian(model, data, q) -> np.ndarray:
     """The length Jacobian R (nb, nv) of every bundle, so that L̇ = R·v (m per unit of v)."""
     return lengths_and_jacobian(model, data, q)[1]
+
+
+def body_wrenches(W: np.ndarray, forces_N: np.ndarray) -> np.ndarray:
+    """Spatial forces (nbody, 6) that bundle tensions ``forces_N`` (nb,) apply to each body (world, about the origin)."""
+    return -np.einsum("n,nbk->bk", np.asarray(forces_N, float), W)
 
 
 def _require_muscles(model, data=None) -> MuscleSet:

@@ -1,4 +1,4 @@
-"""An installed copy (a wheel, not the source tree) finds the bundled urdf/ and meshes/."""
+"""An installed copy (a wheel, not the source tree) finds the bundled urdf/ and meshes/ and its compiled kernels."""
 
 from __future__ import annotations
 
@@ -20,6 +20,7 @@ def test_wheel_carries_the_model_files(tmp_path):
         check=True,
     )
     (wheel,) = wheels.glob("shoulder-*.whl")
+    assert not wheel.name.endswith("-none-any.whl"), f"{wheel.name}: a wheel with compiled kernels is platform-specific"
     site = tmp_path / "site"
     subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target", str(site), str(wheel)], check=True)
     probe = textwrap.dedent(
@@ -30,6 +31,10 @@ def test_wheel_carries_the_model_files(tmp_path):
         assert r.data_root() == Path(r"{site}") / "shoulder" / "_data", r.data_root()
         meshes = sorted(p.name for p in r.meshes_dir().glob("*.stl"))
         assert meshes == ["clavicle.stl", "humerus.stl", "radius.stl", "scapula.stl", "thorax_ribs.stl", "thorax_spine.stl", "ulna.stl"], meshes
+        import shoulder.native as native
+        lib = native._locate()  # the compiled kernels came with the wheel: nothing is built at run time
+        assert lib.parent == Path(r"{site}") / "shoulder", lib
+        assert native.library().sh_source_hash().decode() in lib.name
         m = shoulder.load_model()
         assert (m.nq, m.nv) == (17, 14)
         print("ok", m.urdf_path)

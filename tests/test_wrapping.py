@@ -1,4 +1,7 @@
-"""Wrapping over a sphere, a cylinder and an ellipsoid: closed forms, invariances, continuity, optimality."""
+"""Wrapping over a sphere, a cylinder and an ellipsoid: closed forms, invariances, continuity, optimality.
+
+Each case runs on both implementations, the numpy reference and the compiled kernels.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +10,18 @@ import pytest
 from scipy.optimize import minimize
 from scipy.spatial.transform import Rotation
 
+from shoulder import native, wrapping
 from shoulder.wrapping import wrap_cylinder, wrap_ellipsoid, wrap_sphere
+
+IMPLEMENTATIONS = {"reference": wrapping, "compiled": native}
+
+
+@pytest.fixture(params=sorted(IMPLEMENTATIONS), autouse=True)
+def implementation(request, monkeypatch):
+    """Every test here runs twice: on the numpy reference (shoulder.wrapping) and on the compiled kernels (shoulder.native)."""
+    for name in ("wrap_sphere", "wrap_cylinder", "wrap_ellipsoid"):
+        monkeypatch.setitem(globals(), name, getattr(IMPLEMENTATIONS[request.param], name))
+    return request.param
 
 THORAX = np.array([0.0944, 0.2079, 0.147])
 """DAS4's thoracic-wall ellipsoid in our axes (x anterior, y up, z lateral), m."""

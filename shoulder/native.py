@@ -1,0 +1,220 @@
+"""The compiled kernels: muscle-path wrapping and assembly in C, with the reference's signatures.
+
+:mod:`shoulder.wrapping` holds the numpy reference of each wrap, written to be read;
+this module runs the same algorithms compiled (``shoulder/csrc``), for the hot path of
+:mod:`shoulder.muscles`. The tests run every wrap case against both and require them
+to agree: to rounding for the closed forms, to the Newton tolerance for the ellipsoid.
+
+The library is built once per version of the sources: by the wheel build, or, in a
+source checkout, on first use (about a second, with the system's C compiler), into
+the package folder or, where that is read-only, into ``~/.cache/shoulder``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+from pathlib import Path
+
+import numpy as np
+
+from . import _build_native
+from .wrapping import SURFACE_TOL, EllipsoidState, WrapResult, _per_row, _rows, _sides
+
+__all__ = ["library", "wrap_sphere", "wrap_cylinder", "wrap_ellipsoid"]
+
+_HERE = Path(__file__).resolve().parent
+_LIB = None
+
+_P = ctypes.c_void_p
+_I = ctypes.c_int64
+_D = ctypes.c_double
+_SIGNATURES = {
+    "sh_source_hash": ((), ctypes.c_char_p),
+    "sh_wrap_sphere": ((_I, _P, _P, _P, _P, _P, _D, _P, _P, _P, _P, _P, _P), None),
+    "sh_wrap_cylinder": ((_I, _P, _P, _P, _P, _P, _D, _P, _P, _P, _P, _P, _P), None),
+    "sh_wrap_ellipsoid": ((_I, _P, _P, _P, _D, _D, _I, _I, _P, _P, _P, _P, _P, _P, _P, _P), _I),
+    "sh_paths": ((_P, _P, _P), _I),
+}
+
+
+def _cache_dir() -> Path:
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "shoulder"
+
+
+def _locate() -> Path:
+    if _build_native.SOURCE_DIR.is_dir() and _build_native.sources():
+        name = _build_native.library_name(_build_native.source_hash())
+        for folder in (_HERE, _cache_dir()):
+            if (folder / name).exists():
+                return folder / name
+        dest = _HERE if os.access(_HERE, os.W_OK) else _cache_dir()
+        return _build_native.build(dest)
+    found = sorted(_HERE.glob("_libshoulder-*.so"))
+    if len(found) != 1:
+        raise ImportError(f"{_HERE}: expected one compiled kernel library _libshoulder-*.so, found {len(found)}; reinstall shoulder")
+    return found[0]
+
+
+def library() -> ctypes.CDLL:
+    """The loaded kernel library (built first if this source version has none)."""
+    global _LIB
+    if _LIB is None:
+        lib = ctypes.CDLL(str(_locate()))
+        for name, (args, res) in _SIGNATURES.items():
+            fn = getattr(lib, name)
+            fn.argtypes, fn.restype = args, res
+        _LIB = lib
+    return _LIB
+
+
+def _ptr(a: np.ndarray) -> int:
+    return a.ctypes.data
+
+
+def _outputs(n):
+    return np.empty(n), np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n, np.uint8), np.empty(n, np.uint8)
+
+
+def _result(length, t1, t2, arc, wraps, inside, state=None) -> WrapResult:
+    return WrapResult(length=length, t1=t1, t2=t2, arc=arc, wraps=wraps.astype(bool), inside=inside.astype(bool), state=state)
+
+
+def _closed_form(fn, p, s, radius, side_axis, side_sign, surface_tol, axes):
+    p, s = _rows(p, s)
+    n = len(p)
+    r = np.ascontiguousarray(_per_row(radius, n, "radius"))
+    axis, sign = _sides(side_axis, side_sign, n, axes)
+    axis = np.ascontiguousarray(axis, np.int64)
+    sign = np.ascontiguousarray(sign, float)
+    p, s = np.ascontiguousarray(p), np.ascontiguousarray(s)
+    out = _outputs(n)
+    fn(n, _ptr(p), _ptr(s), _ptr(r), _ptr(axis), _ptr(sign), float(surface_tol), *map(_ptr, out))
+    return _result(*out)
+
+
+def wrap_sphere(p, s, radius, *, side_axis=None, side_sign=None, surface_tol=SURFACE_TOL) -> WrapResult:
+    """Compiled :func:`shoulder.wrapping.wrap_sphere` (same arguments, same result)."""
+    return _closed_form(library().sh_wrap_sphere, p, s, radius, side_axis, side_sign, surface_tol, (0, 1, 2))
+
+
+def wrap_cylinder(p, s, radius, *, side_axis=None, side_sign=None, surface_tol=SURFACE_TOL) -> WrapResult:
+    """Compiled :func:`shoulder.wrapping.wrap_cylinder` (same arguments, same result)."""
+    return _closed_form(library().sh_wrap_cylinder, p, s, radius, side_axis, side_sign, surface_tol, (0, 1))
+
+
+def wrap_ellipsoid(p, s, radii, *, tol=1e-10, surface_tol=SURFACE_TOL, n_nodes=9, max_iter=40, initial=None) -> WrapResult:
+    """Compiled :func:`shoulder.wrapping.wrap_ellipsoid` (same arguments; agrees to ``tol``)."""
+    p, s = _rows(p, s)
+    n = len(p)
+    a = np.ascontiguousarray(_per_row(radii, n, "radii", width=3))
+    if not 3 <= n_nodes <= 32:
+        raise ValueError(f"n_nodes must be between 3 and 32; got {n_nodes}")
+    if initial is not None and initial.z.shape != (n, n_nodes):
+        raise ValueError(f"initial is the state of {initial.z.shape[0]} rows and {initial.z.shape[1]} nodes; this call has {n} rows and {n_nodes} nodes")
+    z = np.full((n, n_nodes), np.nan) if initial is None else np.array(initial.z, float)
+    hinv = np.full((n, n_nodes, n_nodes), np.nan) if initial is None else np.array(initial.hinv, float)
+    p, s = np.ascontiguousarray(p), np.ascontiguousarray(s)
+    out = _outputs(n)
+    library().sh_wrap_ellipsoid(n, _ptr(p), _ptr(s), _ptr(a), float(tol), float(surface_tol), int(n_nodes), int(max_iter), _ptr(z), _ptr(hinv), *map(_ptr, out))
+    return _result(*out, state=EllipsoidState(z, hinv))
+
+
+# ----------------------------------------------------------------------------- paths
+
+
+class _PathModel(ctypes.Structure):
+    _fields_ = [
+        ("n_bodies", _I), ("n_points", _I), ("n_segments", _I), ("n_bundles", _I),
+        ("point_body", _P), ("point_local", _P), ("segment_start", _P), ("segment_bundle", _P),
+        ("n_rows", _I * 3), ("row_segment", _P * 3), ("row_body", _P * 3), ("row_rotation", _P * 3),
+        ("row_translation", _P * 3), ("row_size", _P * 3), ("row_side_axis", _P * 3), ("row_side_sign", _P * 3),
+        ("surface_tol", _D), ("ellipsoid_tol", _D), ("ellipsoid_nodes", _I), ("ellipsoid_max_iter", _I),
+    ]  # fmt: skip
+
+
+class _PathOut(ctypes.Structure):
+    _fields_ = [
+        ("points", _P), ("segment_length", _P), ("length", _P), ("tangents", _P * 3), ("wraps", _P * 3),
+        ("inside", _P * 3), ("ellipsoid_z", _P), ("ellipsoid_hinv", _P), ("work", _P), ("W", _P),
+    ]  # fmt: skip
+
+
+OBSTACLE_ORDER = ("sphere", "cylinder", "ellipsoid")
+"""The order of the obstacle blocks in the kernel (shoulder.h)."""
+
+MAX_BODIES = 32  # SH_MAX_BODIES
+ELLIPSOID_NODES = 9
+ELLIPSOID_TOL_M = 1e-10
+ELLIPSOID_MAX_ITER = 40
+
+
+class PathKernel:
+    """The compiled description of a muscle set's paths: constant, one per :class:`~shoulder.muscles.MuscleSet`."""
+
+    def __init__(self, muscle_set):
+        ms = muscle_set
+        self.n_bodies, self.n_points = len(ms.bodies), len(ms.point_body)
+        self.n_segments, self.n_bundles = len(ms.segment_start), ms.n_bundles
+        if self.n_bodies > MAX_BODIES:
+            raise ValueError(f"the compiled paths handle at most {MAX_BODIES} bodies; this muscle set has {self.n_bodies}")
+        keep = self._keep = []
+
+        def arr(a, dtype=float):
+            a = np.ascontiguousarray(a, dtype)
+            keep.append(a)
+            return a.ctypes.data
+
+        c = self.struct = _PathModel()
+        c.n_bodies, c.n_points, c.n_segments, c.n_bundles = self.n_bodies, self.n_points, self.n_segments, self.n_bundles
+        c.point_body, c.point_local = arr(ms.point_body, np.int64), arr(ms.point_local)
+        c.segment_start, c.segment_bundle = arr(ms.segment_start, np.int64), arr(ms.segment_bundle, np.int64)
+        self.n_rows = []
+        for o, kind in enumerate(OBSTACLE_ORDER):
+            rows = ms.obstacles[kind]
+            k = len(rows.segment)
+            self.n_rows.append(k)
+            c.n_rows[o] = k
+            c.row_segment[o], c.row_body[o] = arr(rows.segment, np.int64), arr(rows.body, np.int64)
+            c.row_rotation[o], c.row_translation[o] = arr(rows.rotation.reshape(k, 3, 3)), arr(rows.translation.reshape(k, 3))
+            c.row_size[o] = arr(rows.size)
+            c.row_side_axis[o], c.row_side_sign[o] = arr(rows.side_axis, np.int64), arr(rows.side_sign, float)
+        c.surface_tol, c.ellipsoid_tol = SURFACE_TOL, ELLIPSOID_TOL_M
+        c.ellipsoid_nodes, c.ellipsoid_max_iter = ELLIPSOID_NODES, ELLIPSOID_MAX_ITER
+        self.address = ctypes.addressof(c)
+        self.function = library().sh_paths
+
+
+class PathWorkspace:
+    """Buffers of one evaluation of every path, and the ellipsoid's warm start: one per workspace.
+
+    ``evaluate`` overwrites the arrays in place; callers copy what they keep.
+    """
+
+    def __init__(self, kernel: PathKernel):
+        self.kernel = kernel
+        k = kernel.n_rows
+        self.body_H = np.zeros((kernel.n_bodies, 4, 4))  # world placements, homogeneous
+        self.points = np.zeros((kernel.n_points, 3))
+        self.segment_length = np.zeros(kernel.n_segments)
+        self.length = np.zeros(kernel.n_bundles)
+        self.tangents = {kind: np.zeros((n, 2, 3)) for kind, n in zip(OBSTACLE_ORDER, k)}
+        self.wraps = {kind: np.zeros(n, np.uint8) for kind, n in zip(OBSTACLE_ORDER, k)}
+        self.inside = {kind: np.zeros(n, np.uint8) for kind, n in zip(OBSTACLE_ORDER, k)}
+        self.ellipsoid_z = np.full((k[2], ELLIPSOID_NODES), np.nan)
+        self.ellipsoid_hinv = np.full((k[2], ELLIPSOID_NODES, ELLIPSOID_NODES), np.nan)
+        self.work = np.zeros(14 * sum(k) + kernel.n_segments)
+        self.W = np.zeros((kernel.n_bundles, kernel.n_bodies, 6))
+        c = self.struct = _PathOut()
+        c.points, c.segment_length, c.length = self.points.ctypes.data, self.segment_length.ctypes.data, self.length.ctypes.data
+        for o, kind in enumerate(OBSTACLE_ORDER):
+            c.tangents[o], c.wraps[o], c.inside[o] = self.tangents[kind].ctypes.data, self.wraps[kind].ctypes.data, self.inside[kind].ctypes.data
+        c.ellipsoid_z, c.ellipsoid_hinv = self.ellipsoid_z.ctypes.data, self.ellipsoid_hinv.ctypes.data
+        c.work = self.work.ctypes.data
+        self._W_address = self.W.ctypes.data
+        self._args = (kernel.address, self.body_H.ctypes.data, ctypes.addressof(c))
+
+    def evaluate(self, *, lines: bool) -> int:
+        """All paths at the placements in ``body_H``; with ``lines`` also W. Returns the ellipsoid rows not converged."""
+        self.struct.W = self._W_address if lines else None
+        return self.kernel.function(*self._args)
