@@ -21,6 +21,7 @@ clearance joints: modeling and simulation. Nonlinear Dyn 60:99-114, 2010.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,16 +70,24 @@ class HertzContact:
         K_c : ndarray, shape (3, 3)
             ∂f/∂d, N/m: −K [n δⁿ⁻¹ d̂ d̂ᵀ + δⁿ (I − d̂ d̂ᵀ)/|d|] when δ > 0, else 0.
         """
-        d = np.asarray(d, float)
-        r = float(np.linalg.norm(d))
+        x, y, z = np.asarray(d, float).tolist()  # three floats: scalar arithmetic beats numpy on 3-vectors
+        r = math.sqrt(x * x + y * y + z * z)
         delta = r - self.clearance_m
         if delta <= 0.0:
             return np.zeros(3), np.zeros((3, 3))
-        u = d / r
         k, n = self.stiffness, self.exponent
-        f = -k * delta**n * u
-        K_c = -k * (n * delta ** (n - 1.0) * np.outer(u, u) + delta**n * (np.eye(3) - np.outer(u, u)) / r)
-        return f, K_c
+        ux, uy, uz = x / r, y / r, z / r
+        power = delta**n
+        s = -k * power  # f = s u
+        # K_c = −K [n δⁿ⁻¹ u uᵀ + δⁿ (I − u uᵀ)/|d|] = a u uᵀ + c I
+        a = -k * (n * delta ** (n - 1.0) - power / r)
+        c = -k * power / r
+        K_c = np.array([
+            [a * ux * ux + c, a * ux * uy, a * ux * uz],
+            [a * uy * ux, a * uy * uy + c, a * uy * uz],
+            [a * uz * ux, a * uz * uy, a * uz * uz + c],
+        ])
+        return np.array([s * ux, s * uy, s * uz]), K_c
 
     def displacement_for(self, f) -> np.ndarray:
         """The inverse law: where the head sits when the contact pushes it with force ``f`` (3,), N.

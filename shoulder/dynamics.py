@@ -85,5 +85,7 @@ def inverse_dynamics(model: Model, data: Data, q, v, a, *, loads=()) -> np.ndarr
         External loads on the bodies (e.g. :func:`held_mass_force`).
     """
     pm, pd = model.pin_model, data.pin_data
-    fext = external_forces(model, data, q, loads)
-    return pin.rnea(pm, pd, np.asarray(q, float), np.asarray(v, float), np.asarray(a, float), fext).copy()
+    q, v, a = np.asarray(q, float), np.asarray(v, float), np.asarray(a, float)
+    if not loads:  # no list of zero forces to build and convert
+        return pin.rnea(pm, pd, q, v, a).copy()
+    return pin.rnea(pm, pd, q, v, a, external_forces(model, data, q, loads)).copy()

@@ -50,6 +50,7 @@ References
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -195,7 +196,9 @@ def force_velocity(v_norm):
     f_toe, d_toe = _FV_TOE_GAIN * u * u, 2.0 * _FV_TOE_GAIN * u
     w = np.clip(v, 0.0, None) + _FV_ECC_C
     rise = FV_ECCENTRIC_PLATEAU - 1.0
-    f_ecc, d_ecc = FV_ECCENTRIC_PLATEAU - rise * _FV_ECC_C / w, rise * _FV_ECC_C / w / w  # not w*w: no overflow for huge Ṽ
+    # F_len − rise·c/w written as 1 + rise·(1 − c/w): exactly 1 at Ṽ = 0 (force_parts' fast path multiplies
+    # the two branches) and F_len at Ṽ = ∞. Not w*w in the slope: no overflow for huge Ṽ.
+    f_ecc, d_ecc = 1.0 + rise * (1.0 - _FV_ECC_C / w), rise * _FV_ECC_C / w / w
     eccentric, concentric = v > 0.0, v >= FV_TOE_FROM
     f = np.where(eccentric, f_ecc, np.where(concentric, f_con, f_toe))
     df = np.where(eccentric, d_ecc, np.where(concentric, d_con, d_toe))
@@ -324,6 +327,12 @@ class HillParameters:
         """nb, the number of bundles."""
         return self.max_isometric_force_N.size
 
+    @cached_property
+    def _scales(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(L0 cos α0, v_max L0 cos α0, F0 cos α0), computed once: the per-call constants of :func:`force_parts`."""
+        fibre_scale = self.optimal_fibre_length_m * np.cos(self.pennation_rad)
+        return fibre_scale, self.max_contraction_velocity_L0_per_s * fibre_scale, self.max_isometric_force_N * np.cos(self.pennation_rad)
+
 
 def _kinematics(params, length_m, velocity_m_s):
     if not isinstance(params, HillParameters):
@@ -412,8 +421,73 @@ def force_parts(params, length_m, velocity_m_s):
     ----------
     .. [1] Quental C et al. (2016). Med Eng Phys 38:969-977, eq. 3.
     """
+    if (
+        type(length_m) is np.ndarray
+        and type(velocity_m_s) is np.ndarray
+        and isinstance(params, HillParameters)
+        and length_m.shape == velocity_m_s.shape
+        and length_m.shape[-1:] == params.max_isometric_force_N.shape
+        and length_m.dtype == velocity_m_s.dtype == np.float64
+        # one non-finite entry in either makes this sum non-finite (an overflow only sends finite
+        # inputs down the validating path, which gives the same values)
+        and np.isfinite(np.vdot(length_m, velocity_m_s))
+    ):
+        return _force_parts_fast(params, length_m, velocity_m_s)
     l_norm, v_norm = normalised_fibre_state(params, length_m, velocity_m_s)
     f0_along = params.max_isometric_force_N * np.cos(params.pennation_rad)
+    fl, _ = active_force_length(l_norm)
+    fv, _ = force_velocity(v_norm)
+    fpe, _ = passive_force_length(l_norm)
+    return f0_along * fl * fv, f0_along * fpe
+
+
+def _force_parts_fast(params, length_m, velocity_m_s):
+    """:func:`force_parts` of finite float arrays of one shape (..., nb), in about 30 array operations
+    instead of a few hundred: the per-bundle constants computed once, no slopes, and the curves written
+    so that each gives the same values as its function (the tests compare them) without branches:
+
+    * fL: exp(−min(x², 100)/γ) is the clipped Gaussian;
+    * fV on [Ṽ_toe, ∞): the concentric hyperbola of min(Ṽ, 0) times the eccentric one of max(Ṽ, 0),
+      each exactly 1 on the other side of 0 (the toe, below Ṽ_toe, is rare and taken apart);
+    * fPE: its exponential on [0, L̃_lin − 1], the tangent beyond only when some bundle is there.
+    """
+    fibre_scale, velocity_scale, f0_along = params._scales
+    x = (length_m - params.tendon_slack_length_m) / fibre_scale
+    x -= 1.0
+    v = velocity_m_s / velocity_scale
+    x2 = x * x
+    np.minimum(x2, _ACTIVE_CLIP * _ACTIVE_CLIP, out=x2)
+    x2 /= -ACTIVE_WIDTH
+    fl = np.exp(x2, out=x2)
+    vn = np.minimum(v, 0.0)
+    if vn.min() < FV_TOE_FROM:
+        return _force_parts_with_toe(params, length_m, velocity_m_s)
+    fv = (1.0 + vn) / (1.0 - vn / FV_CONCENTRIC_CURVATURE)
+    w = np.maximum(v, 0.0, out=v)
+    w += _FV_ECC_C
+    np.divide(_FV_ECC_C, w, out=w)
+    np.subtract(1.0, w, out=w)
+    w *= FV_ECCENTRIC_PLATEAU - 1.0
+    w += 1.0
+    fv *= w
+    sx = np.maximum(x, 0.0)
+    if x.max() > _PE_X_LIN:
+        return _force_parts_with_toe(params, length_m, velocity_m_s)
+    sx *= _PE_S
+    e = np.expm1(sx)
+    e -= sx
+    e /= _PE_DEN
+    fl *= f0_along
+    fl *= fv
+    e *= f0_along
+    return fl, e
+
+
+def _force_parts_with_toe(params, length_m, velocity_m_s):
+    """:func:`force_parts` through the curve functions (the rare frames with a bundle on the force-velocity
+    toe or on the passive curve's linear part)."""
+    l_norm, v_norm = normalised_fibre_state(params, length_m, velocity_m_s)
+    f0_along = params._scales[2]
     fl, _ = active_force_length(l_norm)
     fv, _ = force_velocity(v_norm)
     fpe, _ = passive_force_length(l_norm)

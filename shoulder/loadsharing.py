@@ -13,20 +13,30 @@ rows: the force f on the humerus, in the humerus's axes.
 * ``GH.IDEAL``: f is three free Lagrange multipliers (the translations are held at 0).
 * ``GH.CLEARANCE``: f = f_Hertz(d), the contact law of :mod:`shoulder.contact`,
   linearised about the current head displacement d_k, f ≈ f_k + K_c Δd, with Δd a
-  variable of the QP. The geometry (paths, R, J_ST, τ_ID) is re-evaluated at d_k;
-  iterations go on until |Δd| and the equilibrium residual are below tolerance,
-  starting from the ideal solution mapped through the inverse Hertz law.
+  variable of the QP. The geometry (paths, R, τ_ID) is re-evaluated at d_k;
+  iterations go on until |Δd| and the equilibrium residual are below tolerance. The
+  first frame starts from the ideal solution mapped through the inverse Hertz law;
+  the others, by default, from the previous frames' head positions extrapolated
+  (``Options.hertz_start``). A secant model of the geometry's answer to d joins K_c,
+  and a frame's later QPs keep its first A (chord steps); docs/loadsharing.md.
 
 Each QP minimises Σ w_i a_i² (or Σ (a_i − â_i)² where EMG â is given) + small terms,
 subject to the nv equalities, 0 ≤ a ≤ 1, T ≥ 0 and, for a unilateral thorax
 contact, λ_ST ≥ 0. One dense ProxSuite QP is sized once per study and warm-started
-from frame to frame and iteration to iteration.
+from frame to frame and iteration to iteration; its matrices live in buffers
+allocated once, and only what changed is passed to ``update``.
+
+The joint reactions come from Pinocchio's RNEA at each frame's final configuration:
+its joint forces without external forces, minus the solved external forces summed over
+each joint's subtree (RNEA's backward pass with those forces, done for all frames at
+once after the frame loop).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import enum
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -34,16 +44,15 @@ import pinocchio as pin
 from proxsuite import proxqp
 
 from .contact import HertzContact
-from .dynamics import PointForce, held_mass_force, inverse_dynamics, load_application
+from .dynamics import PointForce, held_mass_force, load_application
 from .errors import InfeasibleFrame, ShoulderError, SolverError
 from .hill import force_parts
 from .model import GRAVITY_M_S2, Data, Model
 from .motion import Motion
-from .muscles import body_wrenches, line_coordinates
-from .scapulothoracic import CONTACTS, ellipsoid_radial_distance, jacobian_rows
+from .muscles import lengths_jacobian_and_lines
+from .scapulothoracic import contact_setup, cross, ellipsoid_gradient, support_mask
 
 _BIG = 1e20
-_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 class GH(enum.Enum):
@@ -67,6 +76,17 @@ class Weighting(enum.Enum):
     VOLUME = "volume"  # w ∝ F0·L0 (muscle volume), normalised to mean 1
 
 
+class HertzStart(enum.Enum):
+    """Where the Hertz iteration of a frame starts (the first frame always starts from the ideal solution)."""
+
+    EXTRAPOLATED = "extrapolated"
+    """From the head positions of the two previous frames, extrapolated linearly (the previous one's on the second frame)."""
+    PREVIOUS = "previous"
+    """From the previous frame's converged head position."""
+    IDEAL = "ideal"
+    """From the frame's own ideal solution mapped through the inverse Hertz law (one more QP and geometry evaluation)."""
+
+
 @dataclass(frozen=True)
 class Options:
     """Options of :func:`solve`. Physical parameters are SI; their names say so."""
@@ -85,8 +105,11 @@ class Options:
     residual_tolerance_Nm: float = 1e-6
     max_iterations: int = 50
     proximal_weight: float = 1e-6
+    hertz_start: HertzStart = HertzStart.EXTRAPOLATED
     qp_eps_abs: float = 1e-10
     qp_eps_rel: float = 1e-12
+    qp_rho: float = 1e-8
+    """ProxSuite's primal proximal parameter ρ (docs/loadsharing.md, "One QP per study")."""
     rim_cone: object = None
     """A :class:`shoulder.glenoid.GlenoidCap`: with the ideal law, keep the GH reaction inside its rim's
     cone (polyhedral, ``rim_cone_facets`` facets, narrowed to ``rim_cone_max_ratio``)."""
@@ -108,38 +131,157 @@ class FrameTerms:
     R_conoid: np.ndarray  # (nv,)
     conoid_length: float
     W: np.ndarray | None = None  # (nb, nbody, 6) bundle force lines, for joint reactions
+    J: np.ndarray | None = None  # (6, nv) Pinocchio's WORLD joint Jacobians at the configuration
+    lines: np.ndarray | None = None  # (4, 6) unit force lines: TS and AI normals, conoid at the scapula and at the clavicle
+    load_wrenches: np.ndarray | None = None  # (nbody, 6) the external loads on each body (world, about the origin)
+
+
+class _Setup:
+    """What a frame needs from a model, looked up once per model: frame look-ups cost microseconds each.
+
+    ``joints`` are the five moving bodies' joints (sc, ac, gh, hu, ru), in the order of
+    ``model.body_joint_ids[1:]``; ``col_joint`` the index in ``joints`` of the joint of each
+    velocity coordinate; ``subtree`` (5, nbody) is 1 where a body is distal to a joint.
+    """
+
+    def __init__(self, model: Model):
+        pm = model.pin_model
+        self.contacts = contact_setup(model)
+        frames = [pm.frames[model.frame_id(f"conoid_{b}")] for b in ("clavicle", "scapula")]
+        self.conoid_joints = tuple(int(f.parentJoint) for f in frames)
+        self.conoid_local = np.array([f.placement.translation for f in frames])
+        self.body_joints = tuple(int(j) for j in model.body_joint_ids)
+        self.joints = self.body_joints[1:]
+        if self.joints != tuple(range(1, pm.njoints)):  # Pinocchio's per-joint vectors are read whole (tolist)
+            raise ShoulderError("load sharing expects one moving body per joint, in joint order")
+        self.body_of_joint = {j: b for b, j in enumerate(self.body_joints)}
+        self.contact_bodies = tuple(self.body_of_joint[j] for j in self.contacts.joints)
+        self.conoid_bodies = tuple(self.body_of_joint[j] for j in self.conoid_joints)
+        # The points of the constraint rows: TS, AI, the conoid's scapular and clavicular ends.
+        point_joints = (*self.contacts.joints, self.conoid_joints[1], self.conoid_joints[0])
+        if 0 in point_joints:
+            raise ShoulderError("the thorax contact points and the conoid must be fixed in moving bodies")
+        self.point_joint = [self.joints.index(j) for j in point_joints]
+        self.point_local = np.array([*self.contacts.local, self.conoid_local[1], self.conoid_local[0]])
+        self.body_masks = np.array([support_mask(pm, j) for j in self.body_joints])
+        # The rows of the conoid (scapula, clavicle) and of the contacts share one matrix product.
+        self.line_masks = np.array(
+            [*self.contacts.masks, support_mask(pm, self.conoid_joints[1]), support_mask(pm, self.conoid_joints[0])]
+        )
+        col_joint = np.full(pm.nv, -1)
+        for m, j in enumerate(self.joints):
+            col_joint[pm.joints[j].idx_v : pm.joints[j].idx_v + pm.joints[j].nv] = m
+        if np.any(col_joint < 0):
+            raise ShoulderError("every velocity coordinate must belong to the joint of one of the model's bodies")
+        self.col_joint = col_joint
+        self.subtree = np.array([[float(j in pm.supports[jb]) for jb in self.body_joints] for j in self.joints])
+        self.reaction = tuple(self.joints.index(pm.getJointId(name)) for name in REACTION_JOINTS)
+        proximal = [pm.frames[model.frame_id(PROXIMAL_FRAMES[name])] for name in REACTION_JOINTS]
+        # Rotation of each proximal frame = (its joint's rotation, or I on the root) · its placement's.
+        self.proximal_joint = tuple(self.joints.index(f.parentJoint) if f.parentJoint else -1 for f in proximal)
+        self.proximal_local = np.array([f.placement.rotation for f in proximal])
+
+    def loads(self, model: Model, loads) -> tuple:
+        """(joint, point in its frame, force, body) of each external load."""
+        out = []
+        for load in loads:
+            jid, p_local = load_application(model, load)
+            out.append((jid, p_local, np.asarray(load.force_N, float), self.body_of_joint[jid]))
+        return tuple(out)
+
+
+_SETUPS: "weakref.WeakKeyDictionary[Model, _Setup]" = weakref.WeakKeyDictionary()
+
+
+def _setup(model: Model) -> _Setup:
+    setup = _SETUPS.get(model)
+    if setup is None:
+        setup = _SETUPS[model] = _Setup(model)
+    return setup
 
 
 def frame_terms(model: Model, data: Data, q, v, a, loads=()) -> FrameTerms:
     """Inverse dynamics, muscle geometry and forces, and constraint Jacobians at one configuration."""
-    tau = inverse_dynamics(model, data, q, v, a, loads=loads)
-    L, J_bodies, W = line_coordinates(model, data, q)
-    R = np.einsum("nbk,bkv->nv", W, J_bodies)
-    active, passive = force_parts(model.muscle_set.hill, L, R @ v)
-    pm, pd = model.pin_model, data.pin_data
-    # The constraint rows divided by |∇φ|: ∇φ is along the ellipsoid's normal on its surface but not of
-    # unit length, so with these rows the multipliers λ_ST are the normal forces in newtons.
-    # line_coordinates has just computed the joint Jacobians at q; only the frames need placing.
-    pin.updateFramePlacements(pm, pd)
-    J_st = jacobian_rows(model, data) / _contact_normals(model, data)[2][:, None]
-    ic, js = model.frame_id("conoid_clavicle"), model.frame_id("conoid_scapula")
-    p_c, p_s = pd.oMf[ic].translation, pd.oMf[js].translation
-    u = (p_s - p_c) / np.linalg.norm(p_s - p_c)
-    J_c = pin.getFrameJacobian(pm, pd, ic, _LWA)[:3]
-    J_s = pin.getFrameJacobian(pm, pd, js, _LWA)[:3]
-    return FrameTerms(tau, L, R, active, passive, J_st, u @ (J_s - J_c), float(np.linalg.norm(p_s - p_c)), W)
+    setup = _setup(model)
+    return _evaluate(model, data, setup, np.asarray(q, float), np.asarray(v, float), np.asarray(a, float), setup.loads(model, loads))
 
 
-def _contact_normals(model: Model, data: Data) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """World positions (2, 3), unit outward normals (2, 3) and |∇φ| (2,) of the TS and AI contacts.
+def _evaluate(model: Model, data: Data, setup: _Setup, q, v, a, loads, constraints=None) -> FrameTerms:
+    """:func:`frame_terms` with the model's setup and loads prepared.
 
-    Needs the frame placements of ``data`` up to date for the configuration.
+    ``constraints`` = (J_st, R_conoid, conoid length, lines) computed for a configuration whose
+    scapula and clavicle are placed alike (a Hertz iteration moves only the humerus and the bodies
+    distal to it), so that they are not recomputed; the joint Jacobians are then computed only for
+    the loads (``FrameTerms.J`` is None without them).
     """
-    pd = data.pin_data
-    p = np.stack([pd.oMf[model.frame_id(f"{c}_contact")].translation for c in CONTACTS])
-    _, grad, _ = ellipsoid_radial_distance(p, model.thorax.centre, model.thorax.radii)
-    norm = np.linalg.norm(grad, axis=1)
-    return p, grad / norm[:, None], norm
+    pm, pd = model.pin_model, data.pin_data
+    tau = pin.rnea(pm, pd, q, v, a).copy()
+    L, R, W = lengths_jacobian_and_lines(model, data, q)
+    J = placements = None
+    if constraints is None or loads:
+        pin.computeJointJacobians(pm, pd, q)
+        J = pd.J.copy()
+        placements = np.array([M.homogeneous for M in pd.oMi.tolist()[1:]])
+    if constraints is None:
+        J_st, R_conoid, conoid_length, lines = _constraint_rows(setup, placements[None], J[None])
+        constraints = (J_st[0], R_conoid[0], float(conoid_length[0]), lines[0])
+    load_wrenches = None
+    if loads:
+        load_wrenches = _load_wrenches(setup, loads, placements[None])[0]
+        tau -= _load_torques(setup, loads, load_wrenches[None], J[None])[0]
+    active, passive = force_parts(model.muscle_set.hill, L, R @ v)
+    J_st, R_conoid, conoid_length, lines = constraints
+    return FrameTerms(tau, L, R, active, passive, J_st, R_conoid, conoid_length, W, J, lines, load_wrenches)
+
+
+def _constraint_rows(setup: _Setup, placements, J):
+    """(J_st (n, 2, nv), R_conoid (n, nv), conoid length (n,), lines (n, 4, 6)) of n configurations
+    from the moving joints' placements (n, 5, 4, 4) and the WORLD joint Jacobians J (n, 6, nv).
+
+    The rows of J_st are the contact points' rates along the thorax's unit normals: ∇φ is along the
+    normal of the ellipsoid on its surface but not of unit length, so with these rows the multipliers
+    λ_ST are the normal forces in newtons. ``lines`` are the unit force lines (u, p × u) of those
+    normals and of the conoid (at its scapular and clavicular ends), for the joint reactions.
+    """
+    c = setup.contacts
+    n = len(placements)
+    P = placements[:, setup.point_joint]  # (n, 4, 4, 4): TS, AI, conoid at the scapula, at the clavicle
+    points = (P[..., :3, :3] @ setup.point_local[:, :, None])[..., 0] + P[..., :3, 3]
+    grad = ellipsoid_gradient(points[:, :2].reshape(-1, 3), c.centre, c.inv_radii_sq)
+    normals = (grad / np.sqrt(grad * grad @ _ONES3)[:, None]).reshape(n, 2, 3)
+    span = points[:, 2] - points[:, 3]
+    length = np.sqrt(span * span @ _ONES3)
+    u = span / length[:, None]
+    directions = np.concatenate([normals, u[:, None], u[:, None]], axis=1)
+    lines = np.concatenate([directions, cross(points.reshape(-1, 3), directions.reshape(-1, 3)).reshape(n, 4, 3)], axis=2)
+    rows = lines @ J
+    rows *= setup.line_masks
+    return rows[:, :2], rows[:, 2] - rows[:, 3], length, lines
+
+
+_ONES3 = np.ones(3)
+
+
+def _load_wrenches(setup: _Setup, loads, placements) -> np.ndarray:
+    """The external loads' spatial forces on each body (n, nbody, 6), world axes about the origin."""
+    out = np.zeros((len(placements), len(setup.body_joints), 6))
+    for jid, p_local, force, body in loads:
+        if jid:
+            M = placements[:, setup.joints.index(jid)]
+            p = M[:, :3, :3] @ p_local + M[:, :3, 3]
+        else:
+            p = np.broadcast_to(p_local, (len(placements), 3))
+        out[:, body, :3] += force
+        out[:, body, 3:] += cross(p, np.broadcast_to(force, p.shape))
+    return out
+
+
+def _load_torques(setup: _Setup, loads, wrenches, J) -> np.ndarray:
+    """Σ J_pᵀ f of the loads (n, nv): RNEA with the loads as external forces is RNEA without them minus this."""
+    out = 0.0
+    for body in sorted({load[3] for load in loads}):
+        out = out + np.einsum("nk,nkv->nv", wrenches[:, body], J) * setup.body_masks[body]
+    return out
 
 
 class _Layout:
@@ -168,57 +310,141 @@ class StaticOptimisation:
     Variables x = [a (nb) | λ_contacts | T_conoid | GH (3) | reserves (nv)]; the equalities are
 
         −Rᵀ diag(F_active) a + J_cᵀ λ − R_conoid T + [GH rows] (B y + f0) + r = τ + Rᵀ F_passive.
+
+    The matrices are kept in buffers allocated once: H is diagonal and changes only with the EMG
+    targets' pattern (or the GH cost), g only with EMG targets, the bounds never; A and b change
+    every frame. Each solve passes ProxSuite only what changed.
     """
 
     def __init__(self, nb: int, nv: int, options: Options, *, weights=None, n_contacts: int = 2, gh_rows: slice | None = None, n_cone: int = 0):
         self.options, self.nv = options, nv
-        self.lay = _Layout(nb, nv, options, n_contacts=n_contacts, gh=gh_rows is not None)
+        lay = self.lay = _Layout(nb, nv, options, n_contacts=n_contacts, gh=gh_rows is not None)
         self.gh_rows = gh_rows
         self.n_cone = n_cone  # inequality rows C_gh y ≥ l on the GH variables (the rim cone)
         self.weights = np.ones(nb) if weights is None else np.asarray(weights, float)
-        self.qp = proxqp.dense.QP(self.lay.n, nv, n_cone, True)
-        self.qp.settings.eps_abs = options.qp_eps_abs
-        # Absolute 1e-10 keeps the equilibrium residual far below 1e-6 N·m; a small relative part lets the
-        # dual residual scale with large costs (heavily penalised reserves carrying hundreds of N·m).
-        self.qp.settings.eps_rel = options.qp_eps_rel
-        self.qp.settings.max_iter = 10_000
-        self.qp.settings.verbose = False
-        self.qp.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        # H is diagonal: ProxSuite then skips the dense products with it.
+        self.qp = proxqp.dense.QP(lay.n, nv, n_cone, True, proxqp.dense.HessianType.Diagonal)
+        settings = self.qp.settings
+        settings.eps_abs = options.qp_eps_abs
+        # A small relative part lets the dual residual scale with large costs (heavily penalised
+        # reserves carrying hundreds of N·m); on an ordinary frame it adds ~1e-11 to eps_abs.
+        settings.eps_rel = options.qp_eps_rel
+        settings.default_rho = options.qp_rho
+        settings.max_iter = 10_000
+        settings.verbose = False
+        settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
         self.initialised = False
+        n = lay.n
+        self._A = np.zeros((nv, n))
+        self._b = np.zeros(nv)
+        self._g = np.zeros(n)
+        self._h = np.full(n, np.nan)
+        self._H = np.zeros((n, n))
+        self._lo = np.full(n, -_BIG)
+        self._hi = np.full(n, _BIG)
+        self._lo[lay.a], self._hi[lay.a] = 0.0, 1.0
+        if options.thorax_contact is ThoraxContact.UNILATERAL:
+            self._lo[lay.st] = 0.0
+        self._lo[lay.conoid] = 0.0
+        lower = np.flatnonzero(self._lo == 0.0)
+        if lower.size and np.array_equal(lower, np.arange(lower.size)):
+            lower = slice(0, lower.size)
+        self._bounded = (lower, lay.a)  # where lo = 0 and where hi = 1 (every other bound is ±1e20)
+        if options.reserves:
+            # Scaled so that each variable has unit cost: reserve = ρ / sqrt(weight) (keeps H well conditioned).
+            self._A[:, lay.reserves] = np.eye(nv) / np.sqrt(options.reserve_weight)
+        self._gh_full = False  # whether the GH variables' column was last set on every row
+        self._h_key = None  # (GH cost, EMG pattern) that self._h was built for
+        self._g_zero = True
+        self._changed_H = self._changed_g = True
+        self._C = np.zeros((n_cone, n)) if n_cone else None
+        self._u_in = np.full(n_cone, _BIG) if n_cone else None
+        self._l_in = None
         self.last = None  # (H, g, A, b, lo, hi) of the last solve, for cross-checks with other solvers
 
     def matrices(self, terms: FrameTerms, *, gh_block=None, gh_bias=None, gh_cost=1e-10, emg_target=None):
-        """(H, g, A, b, lo, hi) of the QP: minimise ½ xᵀHx + gᵀx s.t. A x = b, lo ≤ x ≤ hi."""
-        lay, opt, nv = self.lay, self.options, self.nv
-        A = np.zeros((nv, lay.n))
-        A[:, lay.a] = -terms.R.T * terms.active
-        A[:, lay.st] = terms.J_st.T
-        if opt.conoid:
-            A[:, lay.conoid] = -terms.R_conoid[:, None]
-        b = terms.tau + terms.R.T @ terms.passive
+        """(H, g, A, b, lo, hi) of the QP: minimise ½ xᵀHx + gᵀx s.t. A x = b, lo ≤ x ≤ hi.
+
+        The arrays are the solver's buffers: valid until the next call of :meth:`matrices`,
+        :meth:`load` or :meth:`solve`; copy them to keep them.
+        """
+        lay, A, b = self.lay, self._A, self._b
+        np.multiply(terms.R.T, -terms.active, out=A[:, : lay.a.stop])
+        np.dot(terms.passive, terms.R, out=b)
+        b += terms.tau
+        return self.load(None, terms.J_st, terms.R_conoid, None, gh_block=gh_block, gh_bias=gh_bias, gh_cost=gh_cost, emg_target=emg_target)
+
+    def set_frame(self, J_st, R_conoid, *, gh_cost=1e-10, emg_target=None) -> None:
+        """The parts of A, H and g that a Hertz iteration does not change: the constraint columns and the costs."""
+        lay, A = self.lay, self._A
+        A[:, lay.st] = J_st.T
+        if self.options.conoid:
+            np.negative(R_conoid, out=A[:, lay.conoid.start])
+        self.set_cost(gh_cost, emg_target)
+
+    def set_muscles(self, terms: FrameTerms, gh_bias) -> None:
+        """The parts of A and b that a Hertz iteration changes, but the GH block (:meth:`set_gh_block`)."""
+        A, b = self._A, self._b
+        np.multiply(terms.R.T, -terms.active, out=A[:, : self.lay.a.stop])
+        np.dot(terms.passive, terms.R, out=b)
+        b += terms.tau
+        b[self.gh_rows] -= gh_bias
+
+    def load(self, muscle_block, J_st, R_conoid, b, *, gh_block=None, gh_bias=None, gh_cost=1e-10, emg_target=None):
+        """:meth:`matrices` from its parts: −Rᵀ diag(F_active) (nv, nb), J_st, R_conoid and τ + Rᵀ F_passive
+        (a None muscle block or b: already in the buffers)."""
+        lay, A = self.lay, self._A
+        if muscle_block is not None:
+            A[:, : lay.a.stop] = muscle_block
+        A[:, lay.st] = J_st.T
+        if self.options.conoid:
+            np.negative(R_conoid, out=A[:, lay.conoid.start])
+        if b is not None:
+            self._b[:] = b
         if self.gh_rows is not None:
-            A[self.gh_rows, lay.gh] = gh_block
-            b[self.gh_rows] -= gh_bias
-        if opt.reserves:
-            # Scaled so that each variable has unit cost: reserve = ρ / sqrt(weight) (keeps H well conditioned).
-            A[:, lay.reserves] = np.eye(nv) / np.sqrt(opt.reserve_weight)
-        h = np.full(lay.n, 1e-10)
-        g = np.zeros(lay.n)
-        h[lay.a] = 2.0 * self.weights
-        if emg_target is not None:
-            measured = ~np.isnan(emg_target)
-            h[lay.a][measured] = 2.0
-            g[lay.a] = np.where(measured, -2.0 * np.nan_to_num(emg_target), 0.0)
-        h[lay.conoid] = 2.0 * opt.conoid_weight
-        h[lay.gh] = gh_cost
-        h[lay.reserves] = 2.0
-        lo = np.full(lay.n, -_BIG)
-        hi = np.full(lay.n, _BIG)
-        lo[lay.a], hi[lay.a] = 0.0, 1.0
-        if opt.thorax_contact is ThoraxContact.UNILATERAL:
-            lo[lay.st] = 0.0
-        lo[lay.conoid] = 0.0
-        return np.diag(h), g, A, b, lo, hi
+            self.set_gh_block(gh_block)
+            self._b[self.gh_rows] -= gh_bias
+        self.set_cost(gh_cost, emg_target)
+        return self._H, self._g, A, self._b, self._lo, self._hi
+
+    def assemble(self, R, active, J_st, R_conoid, gh_block, out=None):
+        """A (n, nv, nx) of n frames at once (lengths Jacobians R (n, nb, nv), active forces (n, nb), ...),
+        as :meth:`load` builds it frame by frame; b is τ + Rᵀ F_passive (the ideal law has no GH bias)."""
+        lay = self.lay
+        nb = lay.a.stop
+        A = np.empty((len(R), *self._A.shape)) if out is None else out
+        np.multiply(R.transpose(0, 2, 1), -active[:, None, :], out=A[:, :, :nb])
+        A[:, :, lay.st] = J_st.transpose(0, 2, 1)
+        if self.options.conoid:
+            np.negative(R_conoid, out=A[:, :, lay.conoid.start])
+        A[:, :, lay.gh] = 0.0
+        if self.gh_rows is not None:
+            A[:, self.gh_rows, lay.gh] = gh_block
+        A[:, :, lay.reserves] = self._A[:, lay.reserves]
+        return A
+
+    def set_cost(self, gh_cost=1e-10, emg_target=None) -> None:
+        """H and g for a GH cost and EMG targets (NaN where none); marked changed only when they change."""
+        lay, opt = self.lay, self.options
+        measured = None if emg_target is None else ~np.isnan(emg_target)
+        key = (gh_cost, None if measured is None else measured.tobytes())
+        if key != self._h_key:
+            h = self._h
+            h[:] = 1e-10
+            h[lay.a] = 2.0 * self.weights
+            if measured is not None:
+                h[lay.a][measured] = 2.0
+            h[lay.conoid] = 2.0 * opt.conoid_weight
+            h[lay.gh] = gh_cost
+            h[lay.reserves] = 2.0
+            self._H[np.diag_indices(lay.n)] = h
+            self._h_key, self._changed_H = key, True
+        if measured is not None:
+            self._g[lay.a] = np.where(measured, -2.0 * np.nan_to_num(emg_target), 0.0)
+            self._g_zero, self._changed_g = False, True
+        elif not self._g_zero:
+            self._g[:] = 0.0
+            self._g_zero, self._changed_g = True, True
 
     def solve(self, terms: FrameTerms, *, cone=None, **kwargs):
         """Solve one QP; returns (x, equality residual A x − b, ProxSuite info).
@@ -226,23 +452,93 @@ class StaticOptimisation:
         ``cone`` = (C_gh (m, 3), l (m,)) adds the rows C_gh · y ≥ l on the GH variables y
         (m = ``n_cone``, fixed at construction).
         """
-        H, g, A, b, lo, hi = self.matrices(terms, **kwargs)
-        C = l_in = u_in = None
+        self.matrices(terms, **kwargs)
+        return self.solve_built(cone=cone)
+
+    def solve_built(self, *, cone=None):
+        """:meth:`solve` with the buffers already filled by :meth:`matrices`."""
+        x, info = self.solve_arrays(self._A, self._b, cone=cone)
+        return x, self._A @ x - self._b, info
+
+    def solve_arrays(self, A, b, *, cone=None, out=None):
+        """Solve the QP with these A and b (and the buffers' H, g and bounds); returns (x, ProxSuite info).
+
+        ``x`` is written into ``out`` when given.
+        """
+        H, g, lo, hi = self._H, self._g, self._lo, self._hi
         if self.n_cone:
-            C = np.zeros((self.n_cone, self.lay.n))
-            C[:, self.lay.gh], l_in = cone
-            u_in = np.full(self.n_cone, _BIG)
+            self._C[:, self.lay.gh], self._l_in = cone
+        qp = self.qp
         if not self.initialised:
-            self.qp.init(H, g, A, b, C, l_in, u_in, lo, hi)
+            qp.init(H, g, A, b, self._C, self._l_in, self._u_in, lo, hi)
             self.initialised = True
+        elif self._changed_H or self._changed_g or self.n_cone:
+            # Only what changed: passing H (or C) makes ProxSuite re-scale it; A changes every frame.
+            changed = {"A": A, "b": b}
+            if self._changed_H:
+                changed["H"] = H
+            if self._changed_g:
+                changed["g"] = g
+            if self.n_cone:
+                changed["C"], changed["l"] = self._C, self._l_in
+            qp.update(**changed)
         else:
-            self.qp.update(H=H, g=g, A=A, b=b, C=C, l=l_in, u=u_in, l_box=lo, u_box=hi)
-        self.qp.solve()
-        # Bounds hold to the solver's tolerance (about 1e-8). The activations are not clipped onto
+            qp.update(A=A, b=b)
+        self._changed_H = self._changed_g = False
+        qp.solve()
+        # Bounds hold to the solver's tolerance (about 1e-10). The activations are not clipped onto
         # [0, 1]: clipping a saturated strong muscle would break the equilibrium by up to 1e-5 N·m.
-        x = np.array(self.qp.results.x)
-        self.last = (H, g, A, b, lo, hi)
-        return x, A @ x - b, self.qp.results.info
+        if out is None:
+            x = np.array(qp.results.x)
+        else:
+            out[:] = qp.results.x
+            x = out
+        self.last = (H, g, A.copy() if A is self._A else A, b.copy() if b is self._b else b, lo, hi)
+        return x, qp.results.info
+
+    def solve_chord(self, x_ref):
+        """Solve with the A of the last :meth:`solve_arrays` kept (ProxSuite reuses its factorisation) and
+        b − (A_now − A_kept) x_ref, which makes the kept A exact at x_ref; returns (x, A_now x − b_now, info)."""
+        if self._changed_H or self._changed_g or self.n_cone:
+            return self.solve_built()
+        A_kept = self.last[2]
+        b = self._b - (self._A - A_kept) @ x_ref
+        qp = self.qp
+        qp.update(b=b)
+        qp.solve()
+        x = np.array(qp.results.x)
+        self.last = (self._H, self._g, A_kept, b, self._lo, self._hi)
+        return x, self._A @ x - self._b, qp.results.info
+
+    def residual(self, x):
+        """A x − b with the current buffers."""
+        return self._A @ x - self._b
+
+    def set_gh_block(self, block) -> None:
+        """Replace the GH variables' block of the built A: (3, 3) on the GH rows, or (nv, 3) on every row."""
+        if np.shape(block)[0] == self.nv:
+            self._A[:, self.lay.gh] = block
+            self._gh_full = True
+        else:
+            if self._gh_full:  # the other rows held a full column before
+                self._A[:, self.lay.gh] = 0.0
+                self._gh_full = False
+            self._A[self.gh_rows, self.lay.gh] = block
+
+    def bound_excess(self, x) -> tuple[float, int]:
+        """The largest excursion of x beyond its bounds, and the variable."""
+        excess = np.maximum(self._lo - x, x - self._hi)
+        worst = int(np.argmax(excess))
+        return float(excess[worst]), worst
+
+    def within_bounds(self, x, tolerance) -> bool:
+        """Whether x keeps its bounds within ``tolerance`` (False for a NaN).
+
+        The finite bounds are 0 below (activations, unilateral contacts, conoid: a leading run of
+        variables when the contact is unilateral) and 1 above (activations): two reductions.
+        """
+        lower, upper = self._bounded
+        return bool(x[lower].min(initial=np.inf) >= -tolerance and x[upper].max(initial=-np.inf) <= 1.0 + tolerance)
 
 
 def _model_solver(model: Model, options: Options, *, cone: bool = False) -> StaticOptimisation:
@@ -257,6 +553,32 @@ def _model_solver(model: Model, options: Options, *, cone: bool = False) -> Stat
     solver.gh_q = slice(gh.idx_q, gh.idx_q + 3)
     solver.gh_quat = slice(gh.idx_q + 3, gh.idx_q + 7)
     return solver
+
+
+_EXTRAPOLATION_POINTS = 4
+"""Converged head positions the next frame's start is extrapolated from (a cubic: measured fastest, docs)."""
+
+
+_EXTRAPOLATION = {k: np.array(c) for k, c in {1: (1.0,), 2: (-1.0, 2.0), 3: (1.0, -3.0, 3.0), 4: (-1.0, 4.0, -6.0, 4.0)}.items()}
+
+
+def _extrapolate(history) -> np.ndarray:
+    """The next value of an evenly sampled smooth sequence: the polynomial through its last points (oldest first)."""
+    return _EXTRAPOLATION[len(history)] @ np.array(history)
+
+
+def _rotations(quaternions) -> np.ndarray:
+    """Rotation matrices (n, 3, 3) of unit quaternions (n, 4) in Pinocchio's (x, y, z, w) order (Eigen's formula)."""
+    x, y, z, w = np.asarray(quaternions, float).T
+    tx, ty, tz = 2.0 * x, 2.0 * y, 2.0 * z
+    twx, twy, twz = tx * w, ty * w, tz * w
+    txx, txy, txz = tx * x, ty * x, tz * x
+    tyy, tyz, tzz = ty * y, tz * y, tz * z
+    out = np.empty((len(x), 3, 3))
+    out[:, 0, 0], out[:, 0, 1], out[:, 0, 2] = 1.0 - (tyy + tzz), txy - twz, txz + twy
+    out[:, 1, 0], out[:, 1, 1], out[:, 1, 2] = txy + twz, 1.0 - (txx + tzz), tyz - twx
+    out[:, 2, 0], out[:, 2, 1], out[:, 2, 2] = txz - twy, tyz + twx, 1.0 - (txx + tyy)
+    return out
 
 
 @dataclass
@@ -456,119 +778,371 @@ def solve(model: Model, motion: Motion, gh: GH = GH.IDEAL, options: Options | No
         raise TypeError(f"gh={gh!r}: use shoulder.GH.IDEAL or shoulder.GH.CLEARANCE")
     if model.muscle_set is None:
         raise ShoulderError("load sharing needs muscles: load the model with muscles='quental' or 'delft'")
-    data = model.create_data()
-    loads = tuple(options.loads) + ((held_mass_force(model, options.hand_mass_kg),) if options.hand_mass_kg else ())
-    emg = _emg_targets(model, motion, options.emg)
-    solver = _model_solver(model, options, cone=gh is GH.IDEAL)
-    n, nb = motion.n_frames, len(model.bundles)
-    out = {
-        "activations": np.zeros((n, nb)),
-        "forces_N": np.zeros((n, nb)),
-        "gh_force_body_N": np.zeros((n, 3)),
-        "translation_body_m": np.zeros((n, 3)),
-        "thorax_forces_N": np.zeros((n, 2)),
-        "conoid_N": np.zeros(n),
-        "reserves": np.zeros((n, model.nv)),
-        "residual_Nm": np.zeros(n),
-        "iterations": np.zeros(n, int),
-        "qp_iterations": np.zeros(n, int),
-        "q": motion.q.copy(),
-        "reaction_forces_N": np.zeros((n, 4, 3)),
-        "reaction_moments_Nm": np.zeros((n, 4, 3)),
-        "rnea_residual": np.zeros(n),
-    }
-    statuses = []
-    gh_rows = solver.gh_rows
-    frames = range(n)
-    if options.progress:
-        frames = _progress(frames, f"{gh.value} GH")
-    lay = solver.lay
-    # The Hertz sequence has its own QP: its GH variables are Δd (mm), not a force, and sharing one
-    # warm start between the two kinds of problem slowed both down (up to 1171 iterations).
-    hertz = _model_solver(model, options) if gh is GH.CLEARANCE else None
-    for k in frames:
-        q, v, a = motion.q[k], motion.v[k], motion.a[k]
-        target = None if emg is None else emg[k]
-        terms = frame_terms(model, data, q, v, a, loads)
-        R_gh = pin.Quaternion(q[solver.gh_quat][3], *q[solver.gh_quat][:3]).toRotationMatrix()
-        cone = _rim_cone(model, options, R_gh) if solver.n_cone else None
-        # Ideal joint: the GH force is free (humerus axes), a tiny cost keeps H positive definite.
-        x, residual, info = solver.solve(terms, gh_block=np.eye(3), gh_bias=np.zeros(3), gh_cost=1e-10, emg_target=target, cone=cone)
-        _check(model, motion, k, residual, info, options, "ideal",
-               lambda: _reserve_diagnosis(model, terms, options, np.eye(3), np.zeros(3), 1e-10))
-        _check_bounds(solver, x, motion, k, "ideal")
-        if cone is not None and np.min(cone[0] @ x[lay.gh] - cone[1]) < -1e-6 * max(1.0, np.linalg.norm(x[lay.gh])):
-            raise InfeasibleFrame(
-                f"frame {k} (t = {motion.t[k]:.4g} s), ideal with the rim cone: no activations in [0, 1] keep the GH "
-                f"reaction inside the glenoid rim (ProxSuite status {info.status.name}); a larger cap, a smaller "
-                "rim_cone_max_ratio margin or fewer external loads would help"
+    study = _Study(model, motion, gh, options)
+    bar = _progress_bar(motion.n_frames, f"{gh.value} GH") if options.progress else None
+    try:
+        for start in range(0, motion.n_frames, _CHUNK):
+            frames = range(start, min(motion.n_frames, start + _CHUNK))
+            if gh is GH.IDEAL:
+                study.ideal(frames, bar)
+            else:
+                study.clearance(frames, bar)
+    finally:
+        if bar is not None:
+            bar.close()
+    return study.results()
+
+
+_CHUNK = 128
+"""Frames whose kinematics are computed, and held in memory, together (the ideal law's paths and Hill forces)."""
+
+_SECANT_MIN_STEP = 1e-9
+"""Steps (m) below which the secant model is not updated: the GH-row residual it divides by |Δd| is then
+mostly rounding, and dividing it by a tiny step would blow 1e-14 differences (ProxSuite's results vary at
+that level with the memory layout of the process) up into different iteration paths."""
+
+_CHORD_FRACTION = 0.3
+"""A chord QP (see :meth:`StaticOptimisation.solve_chord`) is kept when its true linear residual is below this
+fraction of the residual tolerance; otherwise the QP is solved again with its own A (measured: docs)."""
+
+
+class _Study:
+    """The state of one :func:`solve`: its QPs, its outputs and what the joint reactions need per frame."""
+
+    def __init__(self, model: Model, motion: Motion, gh: GH, options: Options):
+        self.model, self.motion, self.gh, self.options = model, motion, gh, options
+        self.data = model.create_data()
+        self.setup = setup = _setup(model)
+        loads = tuple(options.loads) + ((held_mass_force(model, options.hand_mass_kg),) if options.hand_mass_kg else ())
+        self.loads = setup.loads(model, loads)
+        self.emg = _emg_targets(model, motion, options.emg)
+        self.solver = _model_solver(model, options, cone=gh is GH.IDEAL)
+        # The Hertz sequence has its own QP: its GH variables are Δd (mm), not a force, and sharing one
+        # warm start between the two kinds of problem slowed both down (up to 1171 iterations).
+        self.hertz = _model_solver(model, options) if gh is GH.CLEARANCE else None
+        n, nb, nv = motion.n_frames, len(model.bundles), model.nv
+        self.activations, self.forces = np.zeros((n, nb)), np.zeros((n, nb))
+        self.gh_force, self.translation = np.zeros((n, 3)), np.zeros((n, 3))
+        self.thorax, self.conoid = np.zeros((n, 2)), np.zeros(n)
+        self.reserves, self.residual = np.zeros((n, nv)), np.zeros(n)
+        self.iterations, self.qp_iterations = np.zeros(n, int), np.zeros(n, int)
+        self.statuses = [""] * n
+        self.q = np.array(motion.q, float)
+        self.R_gh = _rotations(motion.q[:, self.solver.gh_quat])
+        # What the joint reactions need from each frame's final configuration; they are computed at the end.
+        self.ext = np.zeros((n, len(setup.body_joints), 6))
+        self.jacobians = np.zeros((n, 6, nv))
+        self.placements = np.zeros((n, len(setup.joints), 4, 4))
+        self.joint_forces = np.zeros((n, len(setup.joints), 6))
+        self.history = []  # the last frames' converged head positions, oldest first
+        # A secant (Broyden) model of how the equalities' GH rows answer a head displacement at fixed x (N/m),
+        # beyond the Hertz law's K_c: the muscles' geometric stiffness, their Hill forces' change with length,
+        # τ's. Carried from frame to frame; it changes how fast the iteration converges, not where.
+        self.secant = np.zeros((3, 3))
+        self._buffers = None  # the ideal law's per-chunk arrays
+
+    # -- per frame kinematics ------------------------------------------------------------------------------
+
+    def _kinematics(self, frames, *, dynamics: bool):
+        """Joint Jacobians and placements at the frames' configurations (and, with ``dynamics``, RNEA's τ and
+        joint forces), their constraint rows and external loads. Returns (constraint rows, τ, load wrenches)."""
+        model, setup, data = self.model, self.setup, self.data
+        pm, pd = model.pin_model, data.pin_data
+        motion = self.motion
+        tau = np.zeros((len(frames), model.nv)) if dynamics else None
+        for i, k in enumerate(frames):
+            q = self.q[k]
+            if dynamics:
+                tau[i] = pin.rnea(pm, pd, q, motion.v[k], motion.a[k])
+                # (tolist and one comprehension: half the time of indexing Pinocchio's vectors joint by joint)
+                self.joint_forces[k] = [f.vector for f in pd.f.tolist()[1:]]
+            pin.computeJointJacobians(pm, pd, q)
+            self.jacobians[k] = pd.J
+            self.placements[k] = [M.homogeneous for M in pd.oMi.tolist()[1:]]
+        sl = slice(frames.start, frames.stop)
+        rows = _constraint_rows(setup, self.placements[sl], self.jacobians[sl])
+        wrenches = _load_wrenches(setup, self.loads, self.placements[sl]) if self.loads else None
+        if dynamics and self.loads:
+            tau -= _load_torques(setup, self.loads, wrenches, self.jacobians[sl])
+        return rows, tau, wrenches
+
+    def _capture(self, k):
+        """After the last evaluation of frame k (its final configuration): Jacobians, placements, RNEA's joint forces."""
+        pm, pd = self.model.pin_model, self.data.pin_data
+        self.joint_forces[k] = [f.vector for f in pd.f.tolist()[1:]]  # of the last RNEA, at this configuration
+        pin.computeJointJacobians(pm, pd, self.q[k])
+        self.jacobians[k] = pd.J
+        self.placements[k] = [M.homogeneous for M in pd.oMi.tolist()[1:]]
+
+    def _external(self, frames, forces_W, lines, wrenches):
+        """The solved external forces on each body of the frames, into ``self.ext`` (:func:`_external_wrenches`)."""
+        sl = slice(frames.start, frames.stop)
+        _external_wrenches(self.setup, forces_W, self.thorax[sl], self.conoid[sl], lines, wrenches, out=self.ext[sl])
+
+    # -- the two laws ---------------------------------------------------------------------------------------
+
+    def ideal(self, frames, bar=None):
+        """The frames of an ideal-law study: kinematics, paths and Hill forces of the frames at once, then one QP each."""
+        model, data, motion, options, solver = self.model, self.data, self.motion, self.options, self.solver
+        lay, nb, c = solver.lay, len(model.bundles), len(frames)
+        (J_st, R_conoid, _, lines), tau, wrenches = self._kinematics(frames, dynamics=True)
+        buffers = self._buffers
+        if buffers is None:
+            # Allocated once per study and reused by every chunk: fresh megabytes each time would cost page faults.
+            size, W_shape = min(_CHUNK, motion.n_frames), (nb, len(self.setup.body_joints), 6)
+            buffers = self._buffers = (
+                np.zeros((size, nb)), np.zeros((size, nb, model.nv)), np.zeros((size, *W_shape)),
+                np.zeros((size, *solver._A.shape)), np.zeros((size, lay.n)),
             )
-        qp_iterations, hertz_iterations = info.iter, 0
-        q_k = q.copy()
-        if gh is GH.CLEARANCE:
-            d = options.contact.displacement_for(R_gh @ x[lay.gh])  # the ideal reaction through the inverse law
-            x_h, step = None, np.full(3, np.inf)
+        L, R, W, A, X = (buffer[:c] for buffer in buffers)
+        for i, k in enumerate(frames):
+            L[i], R[i], W[i] = lengths_jacobian_and_lines(model, data, self.q[k])
+        velocities = motion.v[frames.start : frames.stop]
+        active, passive = force_parts(model.muscle_set.hill, L, (R @ velocities[:, :, None])[:, :, 0])
+        eye3, zero3, tol = np.eye(3), np.zeros(3), options.residual_tolerance_Nm
+        b = tau + (passive[:, None, :] @ R)[:, 0]
+        solver.assemble(R, active, J_st, R_conoid, eye3, out=A)
+        cones = [None] * c
+        infos = []
+        qp, plain = solver.qp, self.emg is None and not solver.n_cone
+        for i, k in enumerate(frames):
+            if plain and solver.initialised:
+                # Only A and b change (solve_arrays' common case, without its bookkeeping).
+                qp.update(A=A[i], b=b[i])
+                qp.solve()
+                results = qp.results
+                x = X[i]
+                x[:] = results.x
+                info = results.info
+            else:
+                if solver.n_cone:
+                    cones[i] = _rim_cone(model, options, self.R_gh[k])
+                # Ideal joint: the GH force is free (humerus axes), a tiny cost keeps H positive definite.
+                solver.set_cost(1e-10, None if self.emg is None else self.emg[k])
+                x, info = solver.solve_arrays(A[i], b[i], cone=cones[i], out=X[i])
+            residual = A[i] @ x - b[i]
+            worst = np.abs(residual).max()
+            if not worst <= tol:  # also a NaN
+                self._ideal_checks(frames, X, cones, infos)  # an earlier frame's failure comes first
+                _check(model, motion, k, residual, info, options, "ideal", lambda: _reserve_diagnosis(
+                    model, _terms_of(tau[i], L[i], R[i], active[i], passive[i], J_st[i], R_conoid[i]), options, eye3, zero3, 1e-10))
+            self.residual[k] = worst
+            infos.append((info.iter, info.status))
+            if bar is not None:
+                bar.update(1)
+        solver.last = (solver._H, solver._g, A[-1], b[-1], solver._lo, solver._hi)
+        self._ideal_checks(frames, X, cones, infos)
+        sl = slice(frames.start, frames.stop)
+        self.qp_iterations[sl] = [it for it, _ in infos]
+        self.statuses[sl] = [status.name for _, status in infos]
+        self.activations[sl] = act = X[:, lay.a]
+        self.forces[sl] = F = act * active + passive
+        self.thorax[sl] = X[:, lay.st]
+        if options.conoid:
+            self.conoid[sl] = X[:, lay.conoid.start]
+        if options.reserves:
+            self.reserves[sl] = X[:, lay.reserves] / np.sqrt(options.reserve_weight)
+        self.gh_force[sl] = np.einsum("cij,cj->ci", self.R_gh[sl], X[:, lay.gh])
+        self._external(frames, np.einsum("cn,cnbk->cbk", F, W), lines, wrenches)
+
+    def _ideal_checks(self, frames, X, cones, infos):
+        """The bound and rim-cone checks of the frames solved so far (``infos``), in frame order, done on all at once."""
+        solver, motion, count = self.solver, self.motion, len(infos)
+        lay = solver.lay
+        excess = np.maximum(solver._lo - X[:count], X[:count] - solver._hi).max(axis=1, initial=-np.inf)
+        bad = np.flatnonzero(~(excess <= _BOUND_TOLERANCE))
+        if not bad.size and not solver.n_cone:
+            return
+        for i in range(bad[0] + 1 if bad.size else count):
+            k, status = frames[i], infos[i][1].name
+            if bad.size and i == bad[0]:
+                _check_bounds(solver, X[i], motion, k, "ideal", status)
+            if cones[i] is not None:
+                C, l = cones[i]
+                y = X[i, lay.gh]
+                if np.min(C @ y - l) < -1e-6 * max(1.0, np.linalg.norm(y)):
+                    raise InfeasibleFrame(
+                        f"frame {k} (t = {motion.t[k]:.4g} s), ideal with the rim cone: no activations in [0, 1] keep the GH "
+                        f"reaction inside the glenoid rim (ProxSuite status {status}); a larger cap, a smaller "
+                        "rim_cone_max_ratio margin or fewer external loads would help"
+                    )
+
+    def clearance(self, frames, bar=None):
+        """The frames of a clearance-law study: per frame, the Hertz iteration of QPs and geometry evaluations."""
+        model, data, motion, options, setup = self.model, self.data, self.motion, self.options, self.setup
+        solver, hertz = self.solver, self.hertz
+        lay, gh_rows, gh_q = solver.lay, solver.gh_rows, solver.gh_q
+        contact, hertz_cost = options.contact, 2.0 * options.proximal_weight
+        eye3, zero3 = np.eye(3), np.zeros(3)
+        # The scapula and clavicle do not move with d: their constraint rows are those of the motion's configuration.
+        (J_st, R_conoid, lengths, lines), _, _ = self._kinematics(frames, dynamics=False)
+        forces_W = np.zeros((len(frames), len(setup.body_joints), 6))
+        load_wrenches = np.zeros((len(frames), len(setup.body_joints), 6)) if self.loads else None
+        for i, k in enumerate(frames):
+            q, v, a = self.q[k], motion.v[k], motion.a[k]
+            target = None if self.emg is None else self.emg[k]
+            R_gh = self.R_gh[k]
+            constraints = (J_st[i], R_conoid[i], float(lengths[i]), lines[i])
+            qp_count = hertz_iterations = 0
+            if not self.history or options.hertz_start is HertzStart.IDEAL:
+                terms = _evaluate(model, data, setup, q, v, a, self.loads, constraints)
+                # Ideal joint: the GH force is free (humerus axes), a tiny cost keeps H positive definite.
+                solver.matrices(terms, gh_block=eye3, gh_bias=zero3, gh_cost=1e-10, emg_target=target)
+                x, residual, info = solver.solve_built()
+                _check(model, motion, k, residual, info, options, "ideal",
+                       lambda: _reserve_diagnosis(model, terms, options, eye3, zero3, 1e-10))
+                _check_bounds(solver, x, motion, k, "ideal")
+                qp_count = info.iter
+                d = contact.displacement_for(R_gh @ x[lay.gh])  # the ideal reaction through the inverse law
+            elif options.hertz_start is HertzStart.EXTRAPOLATED:
+                d = _extrapolate(self.history)
+            else:
+                d = self.history[-1].copy()
+            x_h = step = None
+            step_max = np.inf
+            R_ghT = R_gh.T
+            hertz.set_frame(J_st[i], R_conoid[i], gh_cost=hertz_cost, emg_target=target)
             while True:
-                q_k[solver.gh_q] = d
-                terms = frame_terms(model, data, q_k, v, a, loads)
-                f, K_c = options.contact.force(d)
-                if np.all(f == 0):
+                q[gh_q] = d
+                terms = _evaluate(model, data, setup, q, v, a, self.loads, constraints)
+                f, K_c = contact.force(d)
+                if not any(f.tolist()):  # (a numpy reduction costs more than three floats)
                     raise InfeasibleFrame(
                         f"frame {k} (t = {motion.t[k]:.4g} s): the humeral head lost contact with the glenoid "
                         f"(|d| = {1e3 * np.linalg.norm(d):.3f} mm ≤ clearance) after {hertz_iterations} Hertz iteration(s)"
                     )
                 # Variables: Δd in mm (glenoid axes); force on the humerus in humerus axes.
-                block = R_gh.T @ K_c * 1e-3
-                bias = R_gh.T @ f
-                if x_h is not None:  # the last QP's solution, checked at the updated head position
-                    residual = _equilibrium(terms, x_h, lay, hertz, block, bias, Δd_zero=True)
-                    if np.max(np.abs(step)) < options.tolerance_m and np.max(np.abs(residual)) < options.residual_tolerance_Nm:
+                bias = R_ghT @ f
+                hertz.set_muscles(terms, bias)
+                if x_h is not None:  # the last QP's solution, checked at the updated head position (Δd = 0)
+                    x_h[lay.gh] = 0.0
+                    residual = hertz.residual(x_h)
+                    if step_max < options.tolerance_m and np.abs(residual).max() < options.residual_tolerance_Nm:
                         break
+                    # The QP's linear model predicted a zero residual: what it missed on the GH rows along the step
+                    # is (to first order) the geometry's answer to d, which Broyden's update adds to the secant model.
+                    if step_max >= _SECANT_MIN_STEP:
+                        self.secant += residual[gh_rows, None] * (step / (step @ step))
+                block = (R_ghT @ K_c + self.secant) * 1e-3
+                hertz.set_gh_block(block)
                 if hertz_iterations == options.max_iterations:
+                    last = "not evaluated" if x_h is None else f"{np.max(np.abs(residual)):.3g} N·m"
                     raise InfeasibleFrame(
                         f"frame {k} (t = {motion.t[k]:.4g} s): the Hertz iteration did not converge in {options.max_iterations} "
-                        f"QPs: last |Δd| = {1e3 * np.max(np.abs(step)):.3g} mm, equilibrium residual at the last head "
-                        f"position {np.max(np.abs(residual)):.3g} N·m"
+                        f"QPs: last |Δd| = {1e3 * step_max:.3g} mm, equilibrium residual at the last head position {last}"
                     )
-                x_h, lin_residual, info = hertz.solve(terms, gh_block=block, gh_bias=bias, gh_cost=2.0 * options.proximal_weight, emg_target=target)
+                if hertz_iterations:
+                    # Later QPs of a frame keep the first one's A (a chord step: ProxSuite then reuses its
+                    # factorisation) and move the difference to b about the last solution; the true linear
+                    # residual decides whether that was close enough, or the QP is solved again with the new A.
+                    x_h, lin_residual, info = hertz.solve_chord(x_h)
+                    if not np.abs(lin_residual).max() <= _CHORD_FRACTION * options.residual_tolerance_Nm:
+                        qp_count += info.iter
+                        x_h, lin_residual, info = hertz.solve_built()
+                else:
+                    x_h, lin_residual, info = hertz.solve_built()
                 hertz_iterations += 1
                 _check(model, motion, k, lin_residual, info, options, f"clearance (QP {hertz_iterations})",
-                       lambda: _reserve_diagnosis(model, terms, options, block, bias, 2.0 * options.proximal_weight))
+                       lambda: _reserve_diagnosis(model, terms, options, block, bias, hertz_cost))
                 _check_bounds(hertz, x_h, motion, k, f"clearance (QP {hertz_iterations})")
-                qp_iterations += info.iter
+                qp_count += info.iter
                 step = 1e-3 * x_h[lay.gh]
+                step_max = max(map(abs, step.tolist()))
                 d = d + step
-            x = x_h
-            out["translation_body_m"][k] = d
-            out["gh_force_body_N"][k] = f
-            out["q"][k] = q_k
-        else:
-            out["gh_force_body_N"][k] = R_gh @ x[lay.gh]
-        act = x[lay.a]
-        out["activations"][k] = act
-        out["forces_N"][k] = act * terms.active + terms.passive
-        out["thorax_forces_N"][k] = x[lay.st]
-        out["conoid_N"][k] = x[lay.conoid][0] if options.conoid else 0.0
-        if options.reserves:
-            out["reserves"][k] = x[lay.reserves] / np.sqrt(options.reserve_weight)
-        out["residual_Nm"][k] = float(np.max(np.abs(residual)))
-        rf, rm, tau_res = joint_reactions(
-            model, data, out["q"][k], v, a, terms, out["forces_N"][k], out["thorax_forces_N"][k], out["conoid_N"][k], loads
-        )
-        out["reaction_forces_N"][k], out["reaction_moments_Nm"][k] = rf, rm
-        if options.reserves:
-            tau_res = tau_res - out["reserves"][k]
+            self._capture(k)
+            self.history = (self.history + [d])[-_EXTRAPOLATION_POINTS:]
+            self.translation[k] = d
+            self.gh_force[k] = f
+            self.activations[k] = act = x_h[lay.a]
+            self.forces[k] = F = act * terms.active + terms.passive
+            self.thorax[k] = x_h[lay.st]
+            if options.conoid:
+                self.conoid[k] = x_h[lay.conoid.start]
+            if options.reserves:
+                self.reserves[k] = x_h[lay.reserves] / np.sqrt(options.reserve_weight)
+            self.residual[k] = np.abs(residual).max()
+            forces_W[i] = (F @ terms.W.reshape(len(F), -1)).reshape(forces_W.shape[1:])
+            if load_wrenches is not None:
+                load_wrenches[i] = terms.load_wrenches
+            self.iterations[k] = hertz_iterations
+            self.qp_iterations[k] = qp_count
+            self.statuses[k] = info.status.name
+            if bar is not None:
+                bar.update(1)
+        self._external(frames, forces_W, lines, load_wrenches)
+
+    def results(self) -> Results:
+        setup, solver = self.setup, self.solver
+        forces, moments, tau = _reactions(setup, self.ext, self.jacobians, self.placements, self.joint_forces)
+        tau -= self.reserves
         # What RNEA leaves on the GH translational rows must be the GH force on the humerus (humerus axes).
-        tau_res[gh_rows] -= R_gh.T @ out["gh_force_body_N"][k]
-        out["rnea_residual"][k] = float(np.max(np.abs(tau_res)))
-        out["iterations"][k] = hertz_iterations
-        out["qp_iterations"][k] = qp_iterations
-        statuses.append(info.status.name)
-    return Results(model=model, motion=motion, gh=gh, options=options, status=tuple(statuses), **out)
+        tau[:, solver.gh_rows] -= np.einsum("nji,nj->ni", self.R_gh, self.gh_force)
+        return Results(
+            model=self.model, motion=self.motion, gh=self.gh, options=self.options, status=tuple(self.statuses),
+            activations=self.activations, forces_N=self.forces, gh_force_body_N=self.gh_force,
+            translation_body_m=self.translation, thorax_forces_N=self.thorax, conoid_N=self.conoid,
+            reserves=self.reserves, residual_Nm=self.residual, iterations=self.iterations,
+            qp_iterations=self.qp_iterations, q=self.q, reaction_forces_N=forces, reaction_moments_Nm=moments,
+            rnea_residual=np.abs(tau).max(axis=1),
+        )
+
+
+def _terms_of(tau, L, R, active, passive, J_st, R_conoid) -> FrameTerms:
+    return FrameTerms(tau, L, R, active, passive, J_st, R_conoid, 0.0)
 
 
 REACTION_JOINTS = ("sc", "ac", "hu", "ru")
 """Joints whose reactions are reported (GH has its own outputs)."""
+
+PROXIMAL_FRAMES = {"sc": "thorax_isb", "ac": "clavicle_isb", "hu": "humerus_isb", "ru": "ulna"}
+"""The frame each reaction is expressed in: the proximal body's ISB frame (the ulna's body axes for RU)."""
+
+
+def _external_wrenches(setup: _Setup, forces_W, thorax_N, conoid_N, lines, load_wrenches, out=None) -> np.ndarray:
+    """Spatial forces (n, nbody, 6) of every solved force on each body of n frames (world axes, about the origin).
+
+    The bundle tensions along their force lines (``forces_W`` = Σ F_i W_i, (n, nbody, 6), which pull with
+    its opposite), the thorax's normal forces on the scapula (n, 2), the conoid tension (n,) on the clavicle
+    and the scapula, along the frames' unit force ``lines`` (n, 4, 6), and the external loads (or None).
+    """
+    out = np.negative(forces_W, out=out)
+    (ts, ai), (clavicle, scapula), T = setup.contact_bodies, setup.conoid_bodies, conoid_N[:, None]
+    out[:, ts] += thorax_N[:, :1] * lines[:, 0]
+    out[:, ai] += thorax_N[:, 1:] * lines[:, 1]
+    out[:, scapula] -= T * lines[:, 2]
+    out[:, clavicle] += T * lines[:, 3]
+    if load_wrenches is not None:
+        out += load_wrenches
+    return out
+
+
+def _reactions(setup: _Setup, ext, J, placements, joint_forces):
+    """The joint reactions and RNEA's generalised forces of n frames at once, from their final evaluations.
+
+    RNEA's joint force of joint j is the spatial force its parent exerts on the bodies distal to it;
+    with external forces it is the one without them (``joint_forces``, local axes) minus the external
+    forces on those bodies (``ext``, world axes about the origin). Its projection on the joint's
+    motion subspace (the columns of the WORLD Jacobian J) is the joint's τ.
+
+    Returns forces (n, 4, 3) and moments about the joint centres (n, 4, 3) on the distal body, in the
+    proximal body's ISB frame, and the generalised forces (n, nv).
+    """
+    n, m = joint_forces.shape[:2]
+    R, t = placements[:, :, :3, :3], placements[:, :, :3, 3]
+    # (R f_lin, R f_ang) of every joint at once: the rows of F (2, 3) times Rᵀ.
+    world = joint_forces.reshape(n, m, 2, 3) @ R.transpose(0, 1, 3, 2)
+    f_lin = world[:, :, 0]
+    moment_origin = world[:, :, 1] + cross(t.reshape(-1, 3), f_lin.reshape(-1, 3)).reshape(n, m, 3)
+    total = np.concatenate([f_lin, moment_origin], axis=2) - setup.subtree @ ext
+    tau = (J.transpose(0, 2, 1) * total[:, setup.col_joint]).sum(axis=2)
+    rx = list(setup.reaction)
+    force = total[:, rx, :3]
+    moment = total[:, rx, 3:] - cross(t[:, rx].reshape(-1, 3), force.reshape(-1, 3)).reshape(force.shape)
+    # The proximal frames' rotations: their joint's (I for the root) times their placement's.
+    rotations = np.concatenate([np.broadcast_to(np.eye(3), (n, 1, 3, 3)), R], axis=1)
+    proximal = rotations[:, [pj + 1 for pj in setup.proximal_joint]] @ setup.proximal_local
+    local = np.stack([force, moment], axis=2) @ proximal  # rows: (R_pᵀ f, R_pᵀ m)
+    return local[:, :, 0], local[:, :, 1], tau
 
 
 def joint_reactions(model: Model, data: Data, q, v, a, terms: FrameTerms, forces_N, thorax_N, conoid_N, loads=()):
@@ -576,8 +1150,13 @@ def joint_reactions(model: Model, data: Data, q, v, a, terms: FrameTerms, forces
 
     RNEA is run with every solved force applied to the bodies as an external force (bundle
     tensions along their paths, the thorax's normal forces on the scapula, the conoid tension
-    on the clavicle and scapula, and the external loads); Pinocchio's internal force of joint j
-    is then what the proximal body exerts on the distal one through the joint.
+    on the clavicle and scapula, and the external loads); RNEA's internal force of joint j
+    is then what the proximal body exerts on the distal one through the joint. (Pinocchio's RNEA
+    runs without external forces; they enter its backward pass, which is linear in them.)
+
+    ``terms`` are those of this configuration (:func:`frame_terms` at q): their force lines W, and
+    their contact and conoid lines when they have them. :func:`solve` does not call this function: it
+    does the same for all frames at once after its frame loop.
 
     Returns
     -------
@@ -589,52 +1168,23 @@ def joint_reactions(model: Model, data: Data, q, v, a, terms: FrameTerms, forces
         (the GH force) and where reserves act.
     """
     pm, pd = model.pin_model, data.pin_data
-    q = np.asarray(q, float)
-    pin.framesForwardKinematics(pm, pd, q)
-    world = np.zeros((pm.njoints, 6))  # spatial force on each joint's body: world axes, about the origin
-    world[list(model.body_joint_ids)] += body_wrenches(terms.W, forces_N)
-
-    def push(jid, point, force):
-        world[jid] += np.concatenate([force, np.cross(point, force)])
-
-    scapula = pm.getJointId("ac")
-    points, normals, _ = _contact_normals(model, data)
-    for i in range(len(CONTACTS)):
-        push(scapula, points[i], thorax_N[i] * normals[i])
-    p_c = pd.oMf[model.frame_id("conoid_clavicle")].translation
-    p_s = pd.oMf[model.frame_id("conoid_scapula")].translation
-    u = (p_s - p_c) / np.linalg.norm(p_s - p_c)
-    push(pm.getJointId("sc"), p_c, conoid_N * u)
-    push(scapula, p_s, -conoid_N * u)
-    for load in loads:
-        jid, p_local = load_application(model, load)
-        push(jid, pd.oMi[jid].act(p_local), np.asarray(load.force_N, float))
-    fext = [pin.Force.Zero()] + [pd.oMi[j].actInv(pin.Force(world[j][:3], world[j][3:])) for j in range(1, pm.njoints)]
-    tau = pin.rnea(pm, pd, q, np.asarray(v, float), np.asarray(a, float), fext).copy()
-    forces, moments = np.zeros((4, 3)), np.zeros((4, 3))
-    proximal_frame = {"sc": "thorax_isb", "ac": "clavicle_isb", "hu": "humerus_isb", "ru": "ulna"}
-    for k, name in enumerate(REACTION_JOINTS):
-        jid = pm.getJointId(name)
-        R_j = pd.oMi[jid].rotation
-        R_p = pd.oMf[model.frame_id(proximal_frame[name])].rotation
-        f = pd.f[jid]
-        forces[k] = R_p.T @ (R_j @ f.linear)
-        moments[k] = R_p.T @ (R_j @ f.angular)
-    return forces, moments, tau
-
-
-def _equilibrium(terms, x, lay, solver, block, bias, *, Δd_zero):
-    """Residual of the equalities at x, the GH variables' linear part dropped when ``Δd_zero``."""
-    nv = len(terms.tau)
-    lhs = -terms.R.T @ (x[lay.a] * terms.active + terms.passive) + terms.J_st.T @ x[lay.st]
-    if solver.options.conoid:
-        lhs -= terms.R_conoid * x[lay.conoid][0]
-    gh = np.zeros(nv)
-    gh[solver.gh_rows] = bias + (0.0 if Δd_zero else block @ x[lay.gh])
-    lhs += gh
-    if solver.options.reserves:
-        lhs += x[lay.reserves] / np.sqrt(solver.options.reserve_weight)
-    return lhs - terms.tau
+    setup = _setup(model)
+    q, v, a = np.asarray(q, float), np.asarray(v, float), np.asarray(a, float)
+    pin.rnea(pm, pd, q, v, a)
+    joint_forces = np.array([[f.vector for f in pd.f.tolist()[1:]]])
+    pin.computeJointJacobians(pm, pd, q)
+    J = pd.J.copy()[None]
+    placements = np.array([[M.homogeneous for M in pd.oMi.tolist()[1:]]])
+    lines = terms.lines if terms.lines is not None else _constraint_rows(setup, placements, J)[3][0]
+    loads = setup.loads(model, loads)
+    W = terms.W
+    forces_W = (np.asarray(forces_N, float) @ W.reshape(len(W), -1)).reshape(1, *W.shape[1:])
+    ext = _external_wrenches(
+        setup, forces_W, np.asarray(thorax_N, float).reshape(1, 2), np.array([float(conoid_N)]),
+        lines[None], _load_wrenches(setup, loads, placements) if loads else None,
+    )
+    forces, moments, tau = _reactions(setup, ext, J, placements, joint_forces)
+    return forces[0], moments[0], tau[0]
 
 
 def _check(model, motion, k, residual, info, options, what, diagnose=None):
@@ -643,10 +1193,10 @@ def _check(model, motion, k, residual, info, options, what, diagnose=None):
     A residual above tolerance is an infeasible frame (the reserve re-solve says which coordinate
     lacks muscle), unless that re-solve fails too, which means the solver itself failed.
     """
+    if np.abs(residual).max() <= options.residual_tolerance_Nm:  # False for a NaN
+        return
     worst = int(np.argmax(np.abs(residual)))
     where = f"frame {k} (t = {motion.t[k]:.4g} s), {what}"
-    if np.abs(residual[worst]) <= options.residual_tolerance_Nm and np.all(np.isfinite(residual)):
-        return
     # An infeasible QP's residual does not say where the muscles fall short: ask a problem with
     # heavily penalised reserves which coordinate needs help, and how much.
     missing = diagnose() if diagnose is not None else None
@@ -679,15 +1229,16 @@ def _rim_cone(model: Model, options: Options, R_gh) -> tuple[np.ndarray, np.ndar
     return C, l
 
 
-def _check_bounds(qp: "StaticOptimisation", x, motion, k, what):
+def _check_bounds(qp: "StaticOptimisation", x, motion, k, what, status=None):
     """A result outside its bounds (beyond the solver's tolerance) is a solver failure, whatever its residual."""
-    _, _, _, _, lo, hi = qp.last
-    excess = np.maximum(lo - x, x - hi)
-    worst = int(np.argmax(excess))
-    if excess[worst] > _BOUND_TOLERANCE:
+    if qp.within_bounds(x, _BOUND_TOLERANCE):
+        return
+    excess, worst = qp.bound_excess(x)
+    if not excess <= _BOUND_TOLERANCE:  # also a NaN
+        status = qp.qp.results.info.status.name if status is None else status
         raise SolverError(
-            f"frame {k} (t = {motion.t[k]:.4g} s), {what}: the QP's solution leaves its bounds by {excess[worst]:.3g} "
-            f"(variable {worst}; ProxSuite status {qp.qp.results.info.status.name})"
+            f"frame {k} (t = {motion.t[k]:.4g} s), {what}: the QP's solution leaves its bounds by {excess:.3g} "
+            f"(variable {worst}; ProxSuite status {status})"
         )
 
 
@@ -696,7 +1247,7 @@ def _reserve_diagnosis(model, terms, options, gh_block, gh_bias, gh_cost):
     probe = dataclasses.replace(options, reserves=True, reserve_weight=1e4)
     qp = _model_solver(model, probe)
     x, residual, _ = qp.solve(terms, gh_block=gh_block, gh_bias=gh_bias, gh_cost=gh_cost)
-    if np.max(np.abs(residual)) > probe.residual_tolerance_Nm:
+    if not np.max(np.abs(residual)) <= probe.residual_tolerance_Nm:
         return None
     return x[qp.lay.reserves] / np.sqrt(probe.reserve_weight)
 
@@ -720,9 +1271,9 @@ def _emg_targets(model: Model, motion: Motion, emg):
     return out
 
 
-def _progress(iterable, label):
+def _progress_bar(total, label):
     try:
         from tqdm.auto import tqdm
     except ImportError:  # tqdm is an optional extra
-        return iterable
-    return tqdm(iterable, desc=label, unit="frame", leave=False)
+        return None
+    return tqdm(total=total, desc=label, unit="frame", leave=False)

@@ -23,6 +23,8 @@ at zero generalised acceleration.
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 import pinocchio as pin
 
@@ -111,20 +113,100 @@ def scapulothoracic_jacobian(model: Model, data: Data, q) -> np.ndarray:
 
 
 def jacobian_rows(model: Model, data: Data) -> np.ndarray:
-    """The rows of :func:`scapulothoracic_jacobian` from ``data``'s joint Jacobians and frame placements.
+    """The rows of :func:`scapulothoracic_jacobian` from ``data``'s joint Jacobians and placements.
 
-    For callers that have just run ``pin.computeJointJacobians`` and ``pin.updateFramePlacements``
-    at the configuration (load sharing does, for the muscle paths), so that the tree is not walked
-    again; everyone else calls :func:`scapulothoracic_jacobian`.
+    For callers that have just run ``pin.computeJointJacobians`` at the configuration (load sharing
+    does), so that the tree is not walked again; everyone else calls :func:`scapulothoracic_jacobian`.
+    The frame placements are not needed: the contact points are placed from their joints'.
     """
-    pm, pd = model.pin_model, data.pin_data
-    rows = []
-    for c in CONTACTS:
-        fid = model.frame_id(f"{c}_contact")
-        J_p = pin.getFrameJacobian(pm, pd, fid, _LWA)[:3]
-        _, grad, _ = ellipsoid_radial_distance(pd.oMf[fid].translation, model.thorax.centre, model.thorax.radii)
-        rows.append(grad @ J_p)
-    return np.array(rows)
+    c = contact_setup(model)
+    pd = data.pin_data
+    p = contact_points_from_joints(c, pd)
+    grad = ellipsoid_gradient(p, c.centre, c.inv_radii_sq)
+    return point_rows(pd.J, p, grad, c.masks)
+
+
+class ContactSetup:
+    """What the contact rows need from a model, looked up once (frame look-ups cost microseconds).
+
+    ``joints`` (2,) the joint each contact point is fixed to, ``local`` (2, 3) the points in those
+    joints' frames, ``masks`` (2, nv) 1.0 on the velocity coordinates that move each point (its
+    joint's support) and 0.0 elsewhere, ``centre`` and ``inv_radii_sq`` the thorax ellipsoid.
+    """
+
+    def __init__(self, model: Model):
+        pm = model.pin_model
+        frames = [pm.frames[model.frame_id(f"{c}_contact")] for c in CONTACTS]
+        self.joints = tuple(int(f.parentJoint) for f in frames)
+        self.local = np.array([f.placement.translation for f in frames])
+        self.masks = np.array([support_mask(pm, j) for j in self.joints])
+        self.centre = np.asarray(model.thorax.centre, float)
+        self.inv_radii_sq = 1.0 / np.asarray(model.thorax.radii, float) ** 2
+
+
+_SETUPS: "weakref.WeakKeyDictionary[Model, ContactSetup]" = weakref.WeakKeyDictionary()
+
+
+def contact_setup(model: Model) -> ContactSetup:
+    """The :class:`ContactSetup` of ``model``, built on first use and kept while the model lives."""
+    setup = _SETUPS.get(model)
+    if setup is None:
+        setup = _SETUPS[model] = ContactSetup(model)
+    return setup
+
+
+def support_mask(pm: pin.Model, joint: int) -> np.ndarray:
+    """(nv,) 1.0 on the velocity coordinates of ``joint`` and of the joints between it and the root."""
+    mask = np.zeros(pm.nv)
+    for j in pm.supports[joint]:
+        if j > 0:
+            mask[pm.joints[j].idx_v : pm.joints[j].idx_v + pm.joints[j].nv] = 1.0
+    return mask
+
+
+def contact_points_from_joints(setup: ContactSetup, pd) -> np.ndarray:
+    """World positions (2, 3) of the contact points from ``pd``'s joint placements."""
+    if setup.joints[0] == setup.joints[1]:
+        M = pd.oMi[setup.joints[0]]
+        return setup.local @ M.rotation.T + M.translation
+    return np.array([pd.oMi[j].act(p) for j, p in zip(setup.joints, setup.local)])
+
+
+_ONES3 = np.ones(3)
+
+
+def ellipsoid_gradient(p, centre, inv_radii_sq) -> np.ndarray:
+    """∂φ/∂p (k, 3) of :func:`ellipsoid_radial_distance` at points p (k, 3), without φ and its Hessian.
+
+    ∇φ = ∇ρ − ∇(ρ/σ) = (w/ρ)(1 − 1/σ) + ρ D⁻² w / σ³, with w = p − c.
+    """
+    w = p - centre
+    ww = w * w
+    rho = np.sqrt(ww @ _ONES3)
+    sigma = np.sqrt(ww @ inv_radii_sq)
+    alpha = (1.0 - 1.0 / sigma) / rho
+    beta = rho / (sigma * sigma * sigma)
+    return w * (np.multiply.outer(beta, inv_radii_sq) + alpha[:, None])
+
+
+_EPS9 = np.zeros((9, 3))
+for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+    _EPS9[3 * _j + _k, _i], _EPS9[3 * _k + _j, _i] = 1.0, -1.0
+del _i, _j, _k
+
+
+def cross(a, b) -> np.ndarray:
+    """Row-wise a × b of (k, 3) arrays, exactly as ``np.cross`` but in two array operations."""
+    return (a[:, :, None] * b[:, None, :]).reshape(-1, 9) @ _EPS9
+
+
+def point_rows(J, points, directions, masks) -> np.ndarray:
+    """Rows dᵀ J_p (k, nv): the rate of each point p (k, 3) along its direction d (k, 3).
+
+    With J (6, nv) Pinocchio's WORLD joint Jacobians (spatial velocity at the world origin), the
+    point's velocity is J_v + ω × p, so dᵀ J_p = [d; p × d]ᵀ J on the point's support (``masks``).
+    """
+    return (np.concatenate([directions, cross(points, directions)], axis=1) @ J) * masks
 
 
 def scapulothoracic_bias(model: Model, data: Data, q, v) -> np.ndarray:

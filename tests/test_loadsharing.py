@@ -299,3 +299,97 @@ def test_thorax_multipliers_are_normal_forces_in_newtons(model, ideal, motion):
         expected += J_p.T @ (lam[i] * grad / np.linalg.norm(grad))
     np.testing.assert_allclose(terms.J_st.T @ lam, expected, atol=1e-9)
     assert lam.max() > 10.0  # the thorax does carry the scapula
+
+
+# --- what the fast paths must not change ----------------------------------------------------------------
+
+
+def test_every_hertz_start_converges_to_the_same_state(model, motion, clearance):
+    """The Hertz iteration may start from the frame's ideal solution (the issue's start, one QP more per frame)
+    or from the previous frames' head positions (the default extrapolates them): where it starts changes how
+    many QPs it takes, not where it ends, beyond the convergence tolerances (|Δd| < 1e-7 m, 1e-6 N·m)."""
+    from shoulder.loadsharing import HertzStart
+
+    assert clearance.options.hertz_start is HertzStart.EXTRAPOLATED
+    law = clearance.options.contact
+    for start in (HertzStart.IDEAL, HertzStart.PREVIOUS):
+        res = solve(model, motion, GH.CLEARANCE, Options(hertz_start=start))
+        assert res.residual.max() <= 1e-6 and res.rnea_residual.max() <= 1e-6
+        if start is HertzStart.IDEAL:
+            assert np.all(res.iterations >= 2)  # from the ideal solution, never converged after one QP
+        dist, mag = np.linalg.norm(res.translation_body_m, axis=1), np.linalg.norm(res.gh_force_body_N, axis=1)
+        np.testing.assert_allclose(dist, law.clearance_m + (mag / law.stiffness) ** (1.0 / law.exponent), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(res.translation_body_m, clearance.translation_body_m, rtol=0, atol=1e-8)
+        np.testing.assert_allclose(res.activations, clearance.activations, rtol=0, atol=1e-5)
+        np.testing.assert_allclose(res.gh_force_body_N, clearance.gh_force_body_N, rtol=1e-5)
+    # The first frame always starts from the ideal solution: one more QP there than a warm frame needs.
+    assert clearance.iterations[0] >= 2
+
+
+def test_frames_solved_in_chunks_give_the_same_results(model, motion, ideal, clearance, monkeypatch):
+    """The ideal law evaluates the paths and Hill forces of up to _CHUNK frames at once, and both laws compute
+    the joint reactions after the loop: chunks of 7 frames (31 frames: 5 chunks, the last one short) must give
+    what one chunk gives, to rounding."""
+    from shoulder import loadsharing
+
+    monkeypatch.setattr(loadsharing, "_CHUNK", 7)
+    for law, ref in ((GH.IDEAL, ideal), (GH.CLEARANCE, clearance)):
+        res = solve(model, motion, law)
+        np.testing.assert_array_equal(res.iterations, ref.iterations)
+        for name in ("activations", "forces_N", "gh_force_body_N", "translation_body_m", "thorax_forces_N", "conoid_N",
+                     "reaction_forces_N", "reaction_moments_Nm"):
+            np.testing.assert_allclose(getattr(res, name), getattr(ref, name), rtol=1e-9, atol=1e-9, err_msg=name)
+
+
+def test_joint_reactions_function_agrees_with_the_study(model, motion, clearance):
+    """Results' reactions are computed for all frames at once after the loop; the public one-frame function
+    must give the same numbers, and its generalised force must vanish off the GH rows."""
+    from shoulder.loadsharing import joint_reactions
+
+    data = model.create_data()
+    gh = model.joints["gh"]
+    for k in (0, 11, 30):
+        q, v, a = clearance.q[k], motion.v[k], motion.a[k]
+        terms = frame_terms(model, data, q, v, a)
+        f, m, tau = joint_reactions(model, data, q, v, a, terms, clearance.forces_N[k], clearance.thorax_forces_N[k], clearance.conoid_N[k])
+        np.testing.assert_allclose(f, clearance.reaction_forces_N[k], atol=1e-6)
+        np.testing.assert_allclose(m, clearance.reaction_moments_Nm[k], atol=1e-6)
+        off_gh = np.ones(model.nv, bool)
+        off_gh[gh.idx_v : gh.idx_v + 3] = False
+        assert np.abs(tau[off_gh]).max() <= 1e-6
+
+
+def test_emg_targets_reach_the_qp_every_frame(model, motion):
+    """H and g are passed to ProxSuite only when they change: with EMG targets, g changes every frame (and
+    H, with volume weights, differs from the default once), and every frame must still be the optimum of its
+    own QP, solved cold by a fresh solver."""
+    from shoulder.loadsharing import Weighting, _model_solver
+
+    target = 0.2 + 0.2 * np.sin(np.linspace(0.0, 3.0, motion.n_frames))
+    opt = Options(emg={"deltoid": target, "supraspinatus": target[::-1].copy()}, weighting=Weighting.VOLUME)
+    res = solve(model, motion, GH.IDEAL, opt)
+    emg = np.full((motion.n_frames, len(model.bundles)), np.nan)
+    for muscle, values in opt.emg.items():
+        emg[:, [i for i, m in enumerate(model.bundle_muscle) if m == muscle]] = values[:, None]
+    data = model.create_data()
+    for k in (0, 4, 13, 30):
+        qp = _model_solver(model, opt)
+        terms = frame_terms(model, data, motion.q[k], motion.v[k], motion.a[k])
+        x, _, _ = qp.solve(terms, gh_block=np.eye(3), gh_bias=np.zeros(3), gh_cost=1e-10, emg_target=emg[k])
+        np.testing.assert_allclose(res.activations[k], x[qp.lay.a], atol=1e-6)
+
+
+def test_contact_stiffness_is_the_derivative_of_the_force(rng):
+    """K_c of HertzContact.force (written with floats, not 3-vector numpy operations) against central differences."""
+    law = HertzContact()
+    h = 1e-9  # |d| ~ 2 mm: truncation h²|f'''| ~ 1e-18·1e13 and rounding ε|f|/h ~ 1e-7·500: ≤ 1e-4 N/m of ~1e6
+    for _ in range(20):
+        u = rng.normal(size=3)
+        d = u / np.linalg.norm(u) * rng.uniform(law.clearance_m + 2e-5, law.clearance_m + 1e-3)
+        f, K_c = law.force(d)
+        np.testing.assert_allclose(np.linalg.norm(f), law.stiffness * (np.linalg.norm(d) - law.clearance_m) ** law.exponent, rtol=1e-12)
+        np.testing.assert_allclose(f @ d, -np.linalg.norm(f) * np.linalg.norm(d), rtol=1e-12)  # towards the centre
+        fd = np.column_stack([(law.force(d + e)[0] - law.force(d - e)[0]) / (2 * h) for e in h * np.eye(3)])
+        np.testing.assert_allclose(K_c, fd, rtol=1e-6, atol=1e-3 * np.abs(K_c).max() * 1e-3)
+    f, K_c = law.force(np.array([law.clearance_m * 0.5, 0.0, 0.0]))
+    assert not f.any() and not K_c.any()  # no contact inside the clearance

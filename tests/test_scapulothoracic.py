@@ -103,3 +103,35 @@ def test_bias_is_the_second_derivative_of_the_residual(model, data, rng):
     h = 1e-4  # second difference: truncation ~h²·|φ''''| ~ 1e-8, rounding ~1e-16/h² ~ 1e-8
     f = [scapulothoracic_residual(model, data, pin.integrate(model.pin_model, q, s * h * v)) for s in (-1, 0, 1)]
     np.testing.assert_allclose(scapulothoracic_bias(model, data, q, v), (f[0] - 2 * f[1] + f[2]) / h**2, atol=1e-6)
+
+
+def test_gradient_alone_equals_the_full_evaluation(rng):
+    """Load sharing computes only ∇φ (ellipsoid_gradient): the same as ellipsoid_radial_distance's, to rounding."""
+    from shoulder.scapulothoracic import ellipsoid_gradient
+
+    radii, centre = np.array([0.0944, 0.2079, 0.147]), np.array([-0.06, -0.15, 0.0])
+    p = centre + rng.normal(size=(50, 3)) * 0.12
+    _, grad, _ = ellipsoid_radial_distance(p, centre, radii)
+    np.testing.assert_allclose(ellipsoid_gradient(p, centre, 1.0 / radii**2), grad, rtol=1e-13, atol=1e-15)
+
+
+def test_jacobian_rows_equal_pinocchios_frame_jacobians(model, data, rng):
+    """The rows are built from the joints' WORLD Jacobians and placements (n̂ᵀ J_v + (p × n̂)ᵀ J_ω on the point's
+    support), without frame look-ups; they must equal ∇φᵀ J_p with Pinocchio's own frame Jacobians."""
+    from shoulder.scapulothoracic import CONTACTS, cross, jacobian_rows
+
+    pm, pd = model.pin_model, data.pin_data
+    a, b = rng.normal(size=(6, 3)), rng.normal(size=(6, 3))
+    np.testing.assert_array_equal(cross(a, b), np.cross(a, b))
+    for _ in range(5):
+        q = random_configuration(model, rng)
+        pin.computeJointJacobians(pm, pd, q)
+        pin.updateFramePlacements(pm, pd)
+        expected = []
+        for c in CONTACTS:
+            fid = model.frame_id(f"{c}_contact")
+            J_p = pin.getFrameJacobian(pm, pd, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
+            _, grad, _ = ellipsoid_radial_distance(pd.oMf[fid].translation, model.thorax.centre, model.thorax.radii)
+            expected.append(grad @ J_p)
+        np.testing.assert_allclose(jacobian_rows(model, data), expected, atol=1e-14)
+        np.testing.assert_allclose(scapulothoracic_jacobian(model, data, q), expected, atol=1e-14)
