@@ -72,52 +72,91 @@ def bench_muscles(repeats: int = 3) -> dict:
     return out
 
 
-def bench_load_sharing(model) -> dict:
-    """Both GH laws on the default abduction, with the time of each block of a frame (ideal law)."""
+def bench_load_sharing(model, repeats: int = 5) -> dict:
+    """Both GH laws on the default abduction: median ms per frame, and where a frame's time goes.
+
+    The split is measured inside real solves: the functions of each block are wrapped with a
+    timer for a second series of runs (the timers add about 1 µs per call, so the totals are taken
+    from the unwrapped runs). "other" is the rest of the frame loop: checks, bookkeeping, results.
+    """
+    import functools
+
     import numpy as np
     import shoulder
+    from proxsuite import proxqp
     from shoulder import loadsharing as ls
-    from shoulder.hill import force_parts
-    from shoulder.muscles import line_coordinates
-    from shoulder.scapulothoracic import scapulothoracic_jacobian
 
     motion = shoulder.abduction(model=model)
+    n = motion.n_frames
     out = {}
     for gh in (ls.GH.IDEAL, ls.GH.CLEARANCE):
-        t0 = time.perf_counter()
-        res = ls.solve(model, motion, gh)
-        out[f"{gh.value}_per_frame_s"] = (time.perf_counter() - t0) / motion.n_frames
+        samples = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            res = ls.solve(model, motion, gh)
+            samples.append((time.perf_counter() - t0) / n)
+        out[f"{gh.value}_per_frame_s"] = _stats(samples)
         out[f"{gh.value}_mean_hertz_iterations"] = float(np.mean(res.iterations))
-    data = model.create_data()
-    blocks = {"RNEA": [], "paths and R": [], "Hill forces": [], "constraint Jacobians": [], "QP build": [], "QP solve": [], "joint reactions": []}
-    solver = ls._model_solver(model, ls.Options())
-    for q, v, a in zip(motion.q, motion.v, motion.a):
-        t = time.perf_counter()
-        shoulder.dynamics.inverse_dynamics(model, data, q, v, a)
-        t1 = time.perf_counter()
-        L, J, W = line_coordinates(model, data, q)
-        R = np.einsum("nbk,bkv->nv", W, J)
-        t2 = time.perf_counter()
-        force_parts(model.muscle_set.hill, L, R @ v)
-        t3 = time.perf_counter()
-        scapulothoracic_jacobian(model, data, q)
-        t4 = time.perf_counter()
-        terms = ls.frame_terms(model, data, q, v, a)
-        t5 = time.perf_counter()
-        solver.matrices(terms, gh_block=np.eye(3), gh_bias=np.zeros(3))
-        t6 = time.perf_counter()
-        x, _, _ = solver.solve(terms, gh_block=np.eye(3), gh_bias=np.zeros(3))
-        t7 = time.perf_counter()
-        ls.joint_reactions(model, data, q, v, a, terms, x[solver.lay.a] * terms.active + terms.passive, x[solver.lay.st], x[solver.lay.conoid][0])
-        t8 = time.perf_counter()
-        blocks["RNEA"].append(t1 - t)
-        blocks["paths and R"].append(t2 - t1)
-        blocks["Hill forces"].append(t3 - t2)
-        blocks["constraint Jacobians"].append(t4 - t3)
-        blocks["QP build"].append(t6 - t5)
-        blocks["QP solve"].append((t7 - t6) - (t6 - t5))  # solve() builds the matrices again
-        blocks["joint reactions"].append(t8 - t7)
-    out["ideal_blocks_s"] = {k: statistics.median(v) for k, v in blocks.items()}
+        out[f"{gh.value}_mean_qp_iterations"] = float(np.mean(res.qp_iterations))
+
+    acc: dict[str, float] = {}
+
+    def timed(owner, name, block):
+        fn = getattr(owner, name)
+
+        @functools.wraps(fn)
+        def inner(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                acc[block] = acc.get(block, 0.0) + time.perf_counter() - t0
+
+        return fn, inner
+
+    dense = proxqp.dense.QP
+
+    class TimedQP:  # ProxSuite's init, update and solve, timed
+        def __init__(self, *args):
+            self._qp = dense(*args)
+
+        def __getattr__(self, name):
+            attr = getattr(self._qp, name)
+            if name not in ("init", "update", "solve"):
+                return attr
+            return timed(self._qp, name, "QP solve (ProxSuite)")[1]
+
+    wrapped = [
+        (ls, "lengths_jacobian_and_lines", "paths and R"),
+        (ls, "force_parts", "Hill forces"),
+        (ls, "_constraint_rows", "constraint rows"),
+        (ls.StaticOptimisation, "assemble", "QP build"),
+        (ls.StaticOptimisation, "set_muscles", "QP build"),
+        (ls, "_reactions", "joint reactions"),
+    ]
+    originals = []
+    try:
+        for owner, name, block in wrapped:
+            fn, inner = timed(owner, name, block)
+            originals.append((owner, name, fn))
+            setattr(owner, name, inner)
+        proxqp.dense.QP = TimedQP
+        for gh in (ls.GH.IDEAL, ls.GH.CLEARANCE):
+            runs = []
+            for _ in range(repeats):
+                acc.clear()
+                t0 = time.perf_counter()
+                ls.solve(model, motion, gh)
+                total = time.perf_counter() - t0
+                split = {k: v / n for k, v in acc.items()}
+                # _constraint_rows runs inside the kinematics pass; everything else timed is disjoint.
+                split["other (kinematics, RNEA, checks, results)"] = total / n - sum(split.values())
+                runs.append(split)
+            out[f"{gh.value}_blocks_s"] = {k: statistics.median(r.get(k, 0.0) for r in runs) for k in runs[0]}
+    finally:
+        proxqp.dense.QP = dense
+        for owner, name, fn in originals:
+            setattr(owner, name, fn)
     import resource
 
     out["peak_rss_MB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -167,16 +206,17 @@ def main() -> int:
         ("abduction, per frame", results["abduction_ms_per_frame"]["median"] / 1e3, 0.2e-3, "s"),
         ("paths+R, 69 bundles", results["paths_quental_s"]["median"], 100e-6, "s"),
         ("paths+R, Delft 138", results["paths_delft_s"]["median"], 250e-6, "s"),
-        ("ideal GH, per frame", results["ideal_per_frame_s"], 0.3e-3, "s"),
-        ("clearance GH, per frame", results["clearance_per_frame_s"], 0.6e-3, "s"),
+        ("ideal GH, per frame", results["ideal_per_frame_s"]["median"], 0.3e-3, "s"),
+        ("clearance GH, per frame", results["clearance_per_frame_s"]["median"], 0.6e-3, "s"),
         ("stability+pressure / solve", results["stability_pressure_fraction"], 0.20, ""),
     ]
     print(f"{'what':<26} {'median':>12} {'target':>10} {'ratio':>7}")
     for what, value, target, unit in targets:
         print(f"{what:<26} {value:>10.4g} {unit:1} {target:>8.3g} {unit:1} {value / target:>7.3f}")
-    print("ideal GH, median time per frame of each block:")
-    for block, value in results["ideal_blocks_s"].items():
-        print(f"  {block:<22} {1e6 * value:8.0f} µs")
+    for gh in ("ideal", "clearance"):
+        print(f"{gh} GH, median time per frame of each block (mean Hertz iterations {results[f'{gh}_mean_hertz_iterations']:.2f}):")
+        for block, value in results[f"{gh}_blocks_s"].items():
+            print(f"  {block:<44} {1e6 * value:8.0f} µs")
     print(f"peak resident memory {results['peak_rss_MB']:.0f} MB")
     results["targets"] = [{"what": w, "median": v, "target": t, "ratio": v / t} for w, v, t, _ in targets]
     out = HERE / "results" / "latest.json"

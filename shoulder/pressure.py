@@ -244,16 +244,25 @@ class Pressure:
 
 
 def _evaluate(mesh: CapMesh, layers: CartilageLayers, head_radius_m: float, H: np.ndarray):
-    """Pressure (m,), force (3,) and ∂force/∂H (3, 3) at head centre H."""
+    """Pressure (m,), force (3,) and ∂force/∂H (3, 3) at head centre H.
+
+    Only the nodes the head overlaps carry pressure (p = p' = 0 elsewhere), so the sums run over
+    those alone: a few hundred of the mesh's nodes at most.
+    """
     r = mesh.points_m - H
-    dist = np.linalg.norm(r, axis=1)
+    dist = np.sqrt(np.einsum("ij,ij->i", r, r))
     delta = head_radius_m - dist
-    p, dp = layers.pressure(delta / layers.thickness_m)
-    w = p * mesh.areas_m2
-    force = -(w @ mesh.normals)
+    on = np.flatnonzero(delta > 0.0)
+    p = np.zeros(len(delta))
+    if on.size == 0:
+        return p, np.zeros(3), np.zeros((3, 3))
+    p_on, dp = layers.pressure(delta[on] / layers.thickness_m)
+    p[on] = p_on
+    normals, areas = mesh.normals[on], mesh.areas_m2[on]
+    force = -((p_on * areas) @ normals)
     # ∂δ_i/∂H = (x_i − H)/|x_i − H|; ∂F/∂H = −Σ A_i p'_i / h u_i (∂δ_i/∂H)ᵀ
-    k = mesh.areas_m2 * dp / layers.thickness_m
-    J = -np.einsum("i,ij,ik->jk", k, mesh.normals, r / dist[:, None])
+    k = areas * dp / (layers.thickness_m * dist[on])
+    J = -(normals.T @ (r[on] * k[:, None]))
     return p, force, J
 
 
@@ -280,6 +289,7 @@ def contact_pressure(
     force_N=None,
     tolerance: float = 1e-5,
     max_iterations: int = 60,
+    initial_m=None,
 ) -> Pressure:
     """Pressure on the glenoid for a head position, or for the contact force it must carry.
 
@@ -292,6 +302,11 @@ def contact_pressure(
         The force of the glenoid on the humerus, ISB frame, N: the head centre is solved
         (Newton, exact Jacobian, from the centred guess along −F) so that Σ p A (−u) = F to
         ``tolerance`` relative.
+
+    initial_m : (3,), optional
+        With ``force_N``: a head centre to start Newton from (a neighbouring frame's
+        ``displacement_m``); where Newton does not converge from there, the centred start
+        is used. The result is the same to ``tolerance``.
 
     Raises
     ------
@@ -324,6 +339,13 @@ def contact_pressure(
             f"({np.rad2deg(s.rim_angle_rad[0]):.1f}° in that direction): the head leaves the glenoid, no pressure carries it"
         )
     h = layers.thickness_m
+    if initial_m is not None:
+        H = np.asarray(initial_m, float)
+        p, force, J = _evaluate(mesh, layers, head_radius_m, H)
+        if np.any(p > 0):
+            found = _newton(mesh, layers, head_radius_m, F, H, p, force, J, tolerance, max_iterations)
+            if found is not None:
+                return found
     # 1-D start along u: the overlap δ0 at which the force magnitude matches (monotone in δ0).
     lo, hi = 0.0, _MAX_STRAIN * h
     _, f_hi, _ = _evaluate(mesh, layers, head_radius_m, u * (clearance + hi))
@@ -346,6 +368,18 @@ def contact_pressure(
     hi = s
     H = u * (clearance + hi)
     p, force, J = _evaluate(mesh, layers, head_radius_m, H)
+    found = _newton(mesh, layers, head_radius_m, F, H, p, force, J, tolerance, max_iterations)
+    if found is None:
+        raise GeometryError(
+            f"the pressure did not match the contact force {np.round(F, 2).tolist()} N in {max_iterations} Newton iterations "
+            f"from the centred start; the contact is probably at the rim: check the stability ratio"
+        )
+    return found
+
+
+def _newton(mesh, layers, head_radius_m, F, H, p, force, J, tolerance, max_iterations) -> Pressure | None:
+    """Newton on the head centre H until the pressure's resultant is F to ``tolerance`` relative; None if it stalls."""
+    h, magnitude = layers.thickness_m, float(np.linalg.norm(F))
     r = force - F
     for iteration in range(1, max_iterations + 1):
         if np.linalg.norm(r) <= tolerance * magnitude:
@@ -360,13 +394,10 @@ def contact_pressure(
                 break
             step *= 0.5
         else:
-            break  # no descent along the Newton direction: the force cannot be matched from here
+            return None  # no descent along the Newton direction: the force cannot be matched from here
         H, p, force, J = H + step, p_new, force_new, J_new
         r = force - F
-    raise GeometryError(
-        f"the pressure did not match the contact force {np.round(F, 2).tolist()} N in {max_iterations} Newton iterations "
-        f"(residual {np.linalg.norm(r):.3g} N); the contact is probably at the rim: check the stability ratio"
-    )
+    return None
 
 
 def pressure_for_forces(
@@ -406,11 +437,13 @@ def _pressure_rows(geometry, forces, layers, mesh, *, label=None, off_cap=OffCap
         "centroid_x_mm", "centroid_y_mm", "centroid_z_mm", "approach_mm", "edge_loaded", "force_N", "force_error_pct",
         "stability_ratio", "on_cap", "carried",
     )}  # fmt: skip
+    previous = None  # the last row's head centre: the next row's Newton starts there
     for k, F in enumerate(forces):
         magnitude = float(np.linalg.norm(F))
         ratio = float(stability(geometry.cap, F).ratio[0]) if magnitude > 0 else 0.0
         try:
-            res = contact_pressure(mesh, layers, head_radius_m=geometry.contact.head_radius_m, force_N=F)
+            res = contact_pressure(mesh, layers, head_radius_m=geometry.contact.head_radius_m, force_N=F, initial_m=previous)
+            previous = res.displacement_m if magnitude > 0 else None
         except GeometryError as err:
             where = label(k) if label is not None else f"force {k}"
             if off_cap is OffCap.RAISE:
