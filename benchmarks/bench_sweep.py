@@ -1,10 +1,12 @@
 """A 32-case sweep on a 2-worker LocalCluster against a 1-worker one (target: at least 1.7× faster).
 
-    .venv/bin/python benchmarks/bench_sweep.py [--runs 2] [--rate-hz 10]
+    .venv/bin/python benchmarks/bench_sweep.py [--runs 3] [--rate-hz 100]
 
 Each run is a fresh sweep (new output folder, new cluster: its start-up is counted) of the
-paper's abduction at ``--rate-hz`` with the clearance GH law; the median wall time of
-``--runs`` runs per worker count is reported with the ratio.
+paper's abduction at ``--rate-hz`` (by default its own 100 Hz: 301 frames, about 0.3 s a
+case) with the clearance GH law; the median wall time of ``--runs`` runs per worker count is
+reported with the ratio. Worker start-up matters: with spawned workers (a fresh interpreter
+each, about 0.5 s, plus 0.2 s to close) the speed-up was 1.5x; forked ones start in 0.1 s.
 """
 
 from __future__ import annotations
@@ -35,8 +37,8 @@ hand_mass_kg = [0.0, 1.0]
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--runs", type=int, default=2)
-    p.add_argument("--rate-hz", type=float, default=10.0)
+    p.add_argument("--runs", type=int, default=3)
+    p.add_argument("--rate-hz", type=float, default=100.0)
     args = p.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         spec_path = Path(tmp) / "bench.toml"

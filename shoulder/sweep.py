@@ -37,6 +37,7 @@ import itertools
 import json
 import math
 import os
+import sys
 import tempfile
 import time
 import tomllib
@@ -461,8 +462,15 @@ def _run_dask(todo, finished, *, workers, scheduler):
         except (OSError, TimeoutError) as exc:
             raise ShoulderError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
     else:
+        import dask
+
         n = workers or os.cpu_count() or 1
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.ERROR)
+        # On Linux the workers are forked from this process, which has shoulder imported: a worker is
+        # ready in about 0.1 s instead of 0.5 s for a fresh interpreter, which, against cases of
+        # 0.1-0.3 s, is most of what a small sweep's parallel speed-up loses (docs/benchmarks.md).
+        method = "fork" if sys.platform == "linux" else "spawn"
+        with dask.config.set({"distributed.worker.multiprocessing-method": method}):
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.ERROR)
         client = Client(cluster)
     try:
         futures = [client.submit(run_case, case, key=f"shoulder-case-{case.key}", pure=False) for case in todo]
