@@ -289,7 +289,6 @@ def contact_pressure(
     force_N=None,
     tolerance: float = 1e-5,
     max_iterations: int = 60,
-    initial_m=None,
 ) -> Pressure:
     """Pressure on the glenoid for a head position, or for the contact force it must carry.
 
@@ -302,11 +301,6 @@ def contact_pressure(
         The force of the glenoid on the humerus, ISB frame, N: the head centre is solved
         (Newton, exact Jacobian, from the centred guess along −F) so that Σ p A (−u) = F to
         ``tolerance`` relative.
-
-    initial_m : (3,), optional
-        With ``force_N``: a head centre to start Newton from (a neighbouring frame's
-        ``displacement_m``); where Newton does not converge from there, the centred start
-        is used. The result is the same to ``tolerance``.
 
     Raises
     ------
@@ -339,13 +333,6 @@ def contact_pressure(
             f"({np.rad2deg(s.rim_angle_rad[0]):.1f}° in that direction): the head leaves the glenoid, no pressure carries it"
         )
     h = layers.thickness_m
-    if initial_m is not None:
-        H = np.asarray(initial_m, float)
-        p, force, J = _evaluate(mesh, layers, head_radius_m, H)
-        if np.any(p > 0):
-            found = _newton(mesh, layers, head_radius_m, F, H, p, force, J, tolerance, max_iterations)
-            if found is not None:
-                return found
     # 1-D start along u: the overlap δ0 at which the force magnitude matches (monotone in δ0).
     lo, hi = 0.0, _MAX_STRAIN * h
     _, f_hi, _ = _evaluate(mesh, layers, head_radius_m, u * (clearance + hi))
@@ -371,8 +358,8 @@ def contact_pressure(
     found = _newton(mesh, layers, head_radius_m, F, H, p, force, J, tolerance, max_iterations)
     if found is None:
         raise GeometryError(
-            f"the pressure did not match the contact force {np.round(F, 2).tolist()} N in {max_iterations} Newton iterations "
-            f"from the centred start; the contact is probably at the rim: check the stability ratio"
+            f"the pressure did not match the contact force {np.round(F, 2).tolist()} N in {max_iterations} Newton iterations"
+            "; the contact is probably at the rim: check the stability ratio"
         )
     return found
 
@@ -437,13 +424,11 @@ def _pressure_rows(geometry, forces, layers, mesh, *, label=None, off_cap=OffCap
         "centroid_x_mm", "centroid_y_mm", "centroid_z_mm", "approach_mm", "edge_loaded", "force_N", "force_error_pct",
         "stability_ratio", "on_cap", "carried",
     )}  # fmt: skip
-    previous = None  # the last row's head centre: the next row's Newton starts there
     for k, F in enumerate(forces):
         magnitude = float(np.linalg.norm(F))
         ratio = float(stability(geometry.cap, F).ratio[0]) if magnitude > 0 else 0.0
         try:
-            res = contact_pressure(mesh, layers, head_radius_m=geometry.contact.head_radius_m, force_N=F, initial_m=previous)
-            previous = res.displacement_m if magnitude > 0 else None
+            res = contact_pressure(mesh, layers, head_radius_m=geometry.contact.head_radius_m, force_N=F)
         except GeometryError as err:
             where = label(k) if label is not None else f"force {k}"
             if off_cap is OffCap.RAISE:
