@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -47,10 +46,10 @@ from .contact import HertzContact
 from .dynamics import PointForce, held_mass_force, load_application
 from .errors import InfeasibleFrame, ShoulderError, SolverError
 from .hill import force_parts
-from .model import GRAVITY_M_S2, Data, Model
+from .model import GRAVITY_M_S2, Data, Model, per_model, support_mask
 from .motion import Motion
 from .muscles import lengths_jacobian_and_lines
-from .scapulothoracic import contact_setup, cross, ellipsoid_gradient, support_mask
+from .scapulothoracic import contact_setup, cross, ellipsoid_gradient
 
 _BIG = 1e20
 
@@ -163,7 +162,7 @@ class _Setup:
             raise ShoulderError("the thorax contact points and the conoid must be fixed in moving bodies")
         self.point_joint = [self.joints.index(j) for j in point_joints]
         self.point_local = np.array([*self.contacts.local, self.conoid_local[1], self.conoid_local[0]])
-        self.body_masks = np.array([support_mask(pm, j) for j in self.body_joints])
+        self.body_masks = model.body_support_mask
         # The rows of the conoid (scapula, clavicle) and of the contacts share one matrix product.
         self.line_masks = np.array(
             [*self.contacts.masks, support_mask(pm, self.conoid_joints[1]), support_mask(pm, self.conoid_joints[0])]
@@ -190,14 +189,7 @@ class _Setup:
         return tuple(out)
 
 
-_SETUPS: "weakref.WeakKeyDictionary[Model, _Setup]" = weakref.WeakKeyDictionary()
-
-
-def _setup(model: Model) -> _Setup:
-    setup = _SETUPS.get(model)
-    if setup is None:
-        setup = _SETUPS[model] = _Setup(model)
-    return setup
+_setup = per_model(_Setup)
 
 
 def frame_terms(model: Model, data: Data, q, v, a, loads=()) -> FrameTerms:

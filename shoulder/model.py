@@ -25,8 +25,10 @@ Quental et al. (2016); ``hu`` and ``ru`` are revolute. nq = 17, nv = 14.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
+import weakref
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -125,6 +127,30 @@ class Joint:
     nv: int
 
 
+def support_mask(pm: pin.Model, joint: int) -> np.ndarray:
+    """(nv,) 1.0 on the velocity coordinates of ``joint`` and of the joints between it and the root."""
+    mask = np.zeros(pm.nv)
+    for j in pm.supports[joint]:
+        if j > 0:
+            mask[pm.joints[j].idx_v : pm.joints[j].idx_v + pm.joints[j].nv] = 1.0
+    return mask
+
+
+def per_model(build):
+    """Decorate ``build(key) -> value`` so that it runs once per key object (a Model, a MuscleSet) and the
+    value is kept while the key lives: look-ups that a study repeats every frame are done once."""
+    cache = weakref.WeakKeyDictionary()
+
+    @functools.wraps(build)
+    def get(key):
+        value = cache.get(key)
+        if value is None:
+            value = cache[key] = build(key)
+        return value
+
+    return get
+
+
 @dataclass(frozen=True, eq=False)
 class Model:
     """The shoulder model: treat it and its ``pin_model`` as read-only.
@@ -163,12 +189,7 @@ class Model:
         Pinocchio's ``data.J`` after ``computeJointJacobians`` times row b of this mask is body b's
         WORLD Jacobian (what ``getJointJacobian(..., WORLD)`` returns), for all bodies at once.
         """
-        pm = self.pin_model
-        mask = np.zeros((len(BODIES), pm.nv))
-        for b, j in enumerate(self.body_joint_ids):
-            for k in pm.supports[j]:
-                if k > 0:
-                    mask[b, pm.idx_vs[k] : pm.idx_vs[k] + pm.nvs[k]] = 1.0
+        mask = np.array([support_mask(self.pin_model, j) for j in self.body_joint_ids])
         mask.setflags(write=False)
         return mask
 

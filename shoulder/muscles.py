@@ -30,7 +30,6 @@ the kernel with.
 from __future__ import annotations
 
 import json
-import weakref
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
@@ -41,6 +40,7 @@ import pinocchio as pin
 
 from .errors import DataFileError, GeometryError
 from .hill import HillParameters
+from .model import per_model
 from .wrapping import wrap_cylinder, wrap_ellipsoid, wrap_sphere
 
 MUSCLE_SETS = ("quental", "delft")
@@ -288,14 +288,19 @@ class PathState:
 _WRAP_FUNCTIONS = {"sphere": wrap_sphere, "cylinder": wrap_cylinder, "ellipsoid": wrap_ellipsoid}
 
 
+def _kinematics(model, data, q, *, jacobians: bool) -> None:
+    """Pinocchio's joint placements at q in ``data`` and, if asked, its WORLD joint Jacobians ``data.J``."""
+    q = np.asarray(q, float)
+    if jacobians:
+        pin.computeJointJacobians(model.pin_model, data.pin_data, q)
+    else:
+        pin.forwardKinematics(model.pin_model, data.pin_data, q)
+
+
 def _body_placements(model, data, q, *, jacobians: bool):
     """Rotations (nbody, 3, 3), translations (nbody, 3) and, if asked, WORLD Jacobians (nbody, 6, nv)."""
     pm, pd = model.pin_model, data.pin_data
-    q = np.asarray(q, float)
-    if jacobians:
-        pin.computeJointJacobians(pm, pd, q)
-    else:
-        pin.forwardKinematics(pm, pd, q)
+    _kinematics(model, data, q, jacobians=jacobians)
     joints = model.body_joint_ids
     R = np.stack([pd.oMi[j].rotation for j in joints])
     t = np.stack([pd.oMi[j].translation for j in joints])
@@ -384,7 +389,12 @@ def _reference_evaluate(model, data, q, *, lines: bool):
     return length, P, seg_len, tangents, wraps, inside, W
 
 
-_KERNELS: "weakref.WeakKeyDictionary[MuscleSet, object]" = weakref.WeakKeyDictionary()
+@per_model
+def _kernel(ms: MuscleSet):
+    """The compiled description of a muscle set's paths (one per MuscleSet)."""
+    from .native import PathKernel
+
+    return PathKernel(ms)
 
 
 def _paths_workspace(model, data):
@@ -392,12 +402,9 @@ def _paths_workspace(model, data):
     ms = _require_muscles(model, data)
     ws = data.paths
     if ws is None or ws.muscle_set is not ms:
-        from .native import PathKernel, PathWorkspace
+        from .native import PathWorkspace
 
-        kernel = _KERNELS.get(ms)
-        if kernel is None:
-            kernel = _KERNELS[ms] = PathKernel(ms)
-        ws = data.paths = PathWorkspace(kernel)
+        ws = data.paths = PathWorkspace(_kernel(ms))
         ws.muscle_set = ms
         ws.joints = model.body_joint_ids
         ws.support = model.body_support_mask
@@ -408,12 +415,7 @@ def _paths_workspace(model, data):
 def _evaluate_compiled(model, data, q, *, jacobians: bool):
     """Every path at q by the compiled kernel; with ``jacobians`` also W and the bodies' Jacobians."""
     ws = _paths_workspace(model, data)
-    pm, pd = model.pin_model, data.pin_data
-    q = np.asarray(q, float)
-    if jacobians:
-        pin.computeJointJacobians(pm, pd, q)
-    else:
-        pin.forwardKinematics(pm, pd, q)
+    _kinematics(model, data, q, jacobians=jacobians)
     oMi, H = ws.oMi, ws.body_H
     for i, j in enumerate(ws.joints):
         H[i] = oMi[j].homogeneous

@@ -23,12 +23,11 @@ at zero generalised acceleration.
 
 from __future__ import annotations
 
-import weakref
 
 import numpy as np
 import pinocchio as pin
 
-from .model import Data, Model
+from .model import Data, Model, per_model, support_mask
 
 CONTACTS = ("TS", "AI")
 """Order of the constraint rows."""
@@ -144,24 +143,10 @@ class ContactSetup:
         self.inv_radii_sq = 1.0 / np.asarray(model.thorax.radii, float) ** 2
 
 
-_SETUPS: "weakref.WeakKeyDictionary[Model, ContactSetup]" = weakref.WeakKeyDictionary()
-
-
+@per_model
 def contact_setup(model: Model) -> ContactSetup:
     """The :class:`ContactSetup` of ``model``, built on first use and kept while the model lives."""
-    setup = _SETUPS.get(model)
-    if setup is None:
-        setup = _SETUPS[model] = ContactSetup(model)
-    return setup
-
-
-def support_mask(pm: pin.Model, joint: int) -> np.ndarray:
-    """(nv,) 1.0 on the velocity coordinates of ``joint`` and of the joints between it and the root."""
-    mask = np.zeros(pm.nv)
-    for j in pm.supports[joint]:
-        if j > 0:
-            mask[pm.joints[j].idx_v : pm.joints[j].idx_v + pm.joints[j].nv] = 1.0
-    return mask
+    return ContactSetup(model)
 
 
 def contact_points_from_joints(setup: ContactSetup, pd) -> np.ndarray:

@@ -241,6 +241,17 @@ static void add_part(double *W, int64_t n_bodies, int64_t bundle, const double *
     add_line(W, n_bodies, bundle, body_a, a, u, -1.0);
 }
 
+/* The world frame (Rw, tw) of wrap row j of obstacle block o: its body's placement times its own. */
+static void obstacle_frame(const sh_path_model *m, int o, int64_t j, const double *body_R, const double *body_t,
+                           double *Rw, double *tw)
+{
+    int64_t body = m->row_body[o][j];
+    const double *Rb = body_R + 9 * body, *Ro = m->row_rotation[o] + 9 * j;
+    for (int r = 0; r < 3; r++)
+        for (int c = 0; c < 3; c++) Rw[3 * r + c] = Rb[3 * r] * Ro[c] + Rb[3 * r + 1] * Ro[3 + c] + Rb[3 * r + 2] * Ro[6 + c];
+    affine(Rb, m->row_translation[o] + 3 * j, body_t + 3 * body, tw);
+}
+
 int64_t sh_paths(const sh_path_model *m, const double *body_H, sh_path_out *out)
 {
     /* The rotations and translations out of the homogeneous matrices. */
@@ -275,12 +286,8 @@ int64_t sh_paths(const sh_path_model *m, const double *body_H, sh_path_out *out)
         work += 14 * k;
         double Rw[9], tw[3];
         for (int64_t j = 0; j < k; j++) {
-            int64_t body = m->row_body[o][j], seg = m->row_segment[o][j];
-            const double *Rb = body_R + 9 * body, *Ro = m->row_rotation[o] + 9 * j;
-            for (int r = 0; r < 3; r++)
-                for (int c = 0; c < 3; c++) Rw[3 * r + c] = Rb[3 * r] * Ro[c] + Rb[3 * r + 1] * Ro[3 + c] + Rb[3 * r + 2] * Ro[6 + c];
-            affine(Rb, m->row_translation[o] + 3 * j, body_t + 3 * body, tw);
-            const double *A = out->points + 3 * m->segment_start[seg];
+            obstacle_frame(m, o, j, body_R, body_t, Rw, tw);
+            const double *A = out->points + 3 * m->segment_start[m->row_segment[o][j]];
             affine_inv(Rw, A, tw, a + 3 * j);
             affine_inv(Rw, A + 3, tw, b + 3 * j);
         }
@@ -296,10 +303,7 @@ int64_t sh_paths(const sh_path_model *m, const double *body_H, sh_path_out *out)
                                         len, t1, t2, arc, out->wraps[2], out->inside[2]);
         for (int64_t j = 0; j < k; j++) {
             int64_t body = m->row_body[o][j], seg = m->row_segment[o][j];
-            const double *Rb = body_R + 9 * body, *Ro = m->row_rotation[o] + 9 * j;
-            for (int r = 0; r < 3; r++)
-                for (int c = 0; c < 3; c++) Rw[3 * r + c] = Rb[3 * r] * Ro[c] + Rb[3 * r + 1] * Ro[3 + c] + Rb[3 * r + 2] * Ro[6 + c];
-            affine(Rb, m->row_translation[o] + 3 * j, body_t + 3 * body, tw);
+            obstacle_frame(m, o, j, body_R, body_t, Rw, tw);
             double *T = out->tangents[o] + 6 * j;
             affine(Rw, t1 + 3 * j, tw, T);
             affine(Rw, t2 + 3 * j, tw, T + 3);
