@@ -75,9 +75,11 @@ def bench_muscles(repeats: int = 3) -> dict:
 def bench_load_sharing(model, repeats: int = 5) -> dict:
     """Both GH laws on the default abduction: median ms per frame, and where a frame's time goes.
 
-    The split is measured inside real solves: the functions of each block are wrapped with a
-    timer for a second series of runs (the timers add about 1 µs per call, so the totals are taken
-    from the unwrapped runs). "other" is the rest of the frame loop: checks, bookkeeping, results.
+    The default solve uses every core (``Options.workers``: forked workers, one per group of
+    segments); the same solve in one process is timed beside it. The split is measured inside real
+    one-process solves: the functions of each block are wrapped with a timer for a second series of
+    runs (the timers add about 1 µs per call, so the totals are taken from the unwrapped runs).
+    "other" is the rest of the frame loop: checks, bookkeeping, results.
     """
     import functools
 
@@ -88,14 +90,17 @@ def bench_load_sharing(model, repeats: int = 5) -> dict:
 
     motion = shoulder.abduction(model=model)
     n = motion.n_frames
-    out = {}
+    serial = ls.Options(workers=1)
+    out = {"workers": ls._worker_count(ls.Options(), len(ls.segments(n))), "segments": len(ls.segments(n))}
     for gh in (ls.GH.IDEAL, ls.GH.CLEARANCE):
-        samples = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            res = ls.solve(model, motion, gh)
-            samples.append((time.perf_counter() - t0) / n)
-        out[f"{gh.value}_per_frame_s"] = _stats(samples)
+        samples = {"": [], "_1_worker": []}
+        for _ in range(repeats):  # alternated, so that both see the same spells of a noisy machine
+            for suffix, options in (("", None), ("_1_worker", serial)):
+                t0 = time.perf_counter()
+                res = ls.solve(model, motion, gh, options)
+                samples[suffix].append((time.perf_counter() - t0) / n)
+        for suffix, values in samples.items():
+            out[f"{gh.value}_per_frame{suffix}_s"] = _stats(values)
         out[f"{gh.value}_mean_hertz_iterations"] = float(np.mean(res.iterations))
         out[f"{gh.value}_mean_qp_iterations"] = float(np.mean(res.qp_iterations))
 
@@ -146,7 +151,7 @@ def bench_load_sharing(model, repeats: int = 5) -> dict:
             for _ in range(repeats):
                 acc.clear()
                 t0 = time.perf_counter()
-                ls.solve(model, motion, gh)
+                ls.solve(model, motion, gh, serial)  # (a forked worker's timers would stay in the worker)
                 total = time.perf_counter() - t0
                 split = {k: v / n for k, v in acc.items()}
                 # _constraint_rows runs inside the kinematics pass; everything else timed is disjoint.
@@ -160,6 +165,9 @@ def bench_load_sharing(model, repeats: int = 5) -> dict:
     import resource
 
     out["peak_rss_MB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    # The largest child process: a forked load-sharing worker (or an interpreter of the import timing).
+    # Its pages are mostly shared with this process, so the sum of the two overstates the total.
+    out["peak_rss_child_MB"] = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     return out
 
 
@@ -199,6 +207,7 @@ def main() -> int:
     results.update(bench_muscles())
     results.update(bench_load_sharing(model))
     results.update(bench_stability_pressure(model))
+    w = f"{results['workers']} worker{'s' if results['workers'] > 1 else ''}"
 
     targets = [
         ("import shoulder", results["import_s"]["median"], 0.5, "s"),
@@ -206,18 +215,22 @@ def main() -> int:
         ("abduction, per frame", results["abduction_ms_per_frame"]["median"] / 1e3, 0.2e-3, "s"),
         ("paths+R, 69 bundles", results["paths_quental_s"]["median"], 100e-6, "s"),
         ("paths+R, Delft 138", results["paths_delft_s"]["median"], 250e-6, "s"),
-        ("ideal GH, per frame", results["ideal_per_frame_s"]["median"], 0.3e-3, "s"),
-        ("clearance GH, per frame", results["clearance_per_frame_s"]["median"], 0.6e-3, "s"),
+        (f"ideal GH, per frame ({w})", results["ideal_per_frame_s"]["median"], 0.3e-3, "s"),
+        (f"clearance GH, per frame ({w})", results["clearance_per_frame_s"]["median"], 0.6e-3, "s"),
         ("stability+pressure / solve", results["stability_pressure_fraction"], 0.20, ""),
+        ("peak memory, with a worker (MB)", results["peak_rss_MB"] + results["peak_rss_child_MB"], 300, ""),
     ]
-    print(f"{'what':<26} {'median':>12} {'target':>10} {'ratio':>7}")
+    print(f"{'what':<34} {'median':>12} {'target':>10} {'ratio':>7}")
     for what, value, target, unit in targets:
-        print(f"{what:<26} {value:>10.4g} {unit:1} {target:>8.3g} {unit:1} {value / target:>7.3f}")
+        print(f"{what:<34} {value:>10.4g} {unit:1} {target:>8.3g} {unit:1} {value / target:>7.3f}")
     for gh in ("ideal", "clearance"):
-        print(f"{gh} GH, median time per frame of each block (mean Hertz iterations {results[f'{gh}_mean_hertz_iterations']:.2f}):")
+        one = results[f"{gh}_per_frame_1_worker_s"]["median"]
+        print(f"{gh} GH in one process: {1e3 * one:.3f} ms per frame ({one / results[f'{gh}_per_frame_s']['median']:.2f}x the time "
+              f"with {w}, {results['segments']} segments); median time per frame of each block (mean Hertz iterations "
+              f"{results[f'{gh}_mean_hertz_iterations']:.2f}):")
         for block, value in results[f"{gh}_blocks_s"].items():
             print(f"  {block:<44} {1e6 * value:8.0f} µs")
-    print(f"peak resident memory {results['peak_rss_MB']:.0f} MB")
+    print(f"peak resident memory {results['peak_rss_MB']:.0f} MB, of the largest child process {results['peak_rss_child_MB']:.0f} MB")
     results["targets"] = [{"what": w, "median": v, "target": t, "ratio": v / t} for w, v, t, _ in targets]
     out = HERE / "results" / "latest.json"
     out.parent.mkdir(exist_ok=True)

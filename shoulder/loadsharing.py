@@ -36,6 +36,8 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import os
+import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -115,6 +117,11 @@ class Options:
     rim_cone_facets: int = 16
     rim_cone_max_ratio: float = 1.0
     progress: bool = False
+    workers: int | None = None
+    """Processes that solve the motion's segments (:func:`segments`) at once: None for every core this
+    process may use (``os.sched_getaffinity``), 1 to stay in this process. Workers are forked, so only on
+    Linux and never from a daemon process (a Dask worker); elsewhere the segments are solved one after the
+    other. The results do not depend on it (docs/loadsharing.md, "Segments")."""
 
 
 @dataclass(frozen=True)
@@ -324,7 +331,9 @@ class StaticOptimisation:
         settings.default_rho = options.qp_rho
         settings.max_iter = 10_000
         settings.verbose = False
-        settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        # The first solve starts from the equality-constrained solution (10-50 % fewer iterations than from
+        # zero); every later one from the previous result (:meth:`solve_arrays`).
+        settings.initial_guess = proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
         self.initialised = False
         n = lay.n
         self._A = np.zeros((nv, n))
@@ -452,16 +461,23 @@ class StaticOptimisation:
         x, info = self.solve_arrays(self._A, self._b, cone=cone)
         return x, self._A @ x - self._b, info
 
+    def restart(self) -> None:
+        """Forget the warm start: the next solve initialises the same ProxSuite problem afresh."""
+        self.initialised = False
+        self.qp.settings.initial_guess = proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
+
     def solve_arrays(self, A, b, *, cone=None, out=None):
         """Solve the QP with these A and b (and the buffers' H, g and bounds); returns (x, ProxSuite info).
 
         ``x`` is written into ``out`` when given.
         """
         H, g, lo, hi = self._H, self._g, self._lo, self._hi
+        self._A_solved, self._b_solved = A, b
         if self.n_cone:
             self._C[:, self.lay.gh], self._l_in = cone
         qp = self.qp
-        if not self.initialised:
+        first = not self.initialised
+        if first:
             qp.init(H, g, A, b, self._C, self._l_in, self._u_in, lo, hi)
             self.initialised = True
         elif self._changed_H or self._changed_g or self.n_cone:
@@ -478,6 +494,13 @@ class StaticOptimisation:
             qp.update(A=A, b=b)
         self._changed_H = self._changed_g = False
         qp.solve()
+        if first:
+            qp.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        return self._result(out)
+
+    def _result(self, out):
+        """(x, ProxSuite info) of the solve just done, ``x`` written into ``out`` when given."""
+        qp, A, b = self.qp, self._A_solved, self._b_solved
         # Bounds hold to the solver's tolerance (about 1e-10). The activations are not clipped onto
         # [0, 1]: clipping a saturated strong muscle would break the equilibrium by up to 1e-5 N·m.
         if out is None:
@@ -485,7 +508,7 @@ class StaticOptimisation:
         else:
             out[:] = qp.results.x
             x = out
-        self.last = (H, g, A.copy() if A is self._A else A, b.copy() if b is self._b else b, lo, hi)
+        self.last = (self._H, self._g, A.copy() if A is self._A else A, b.copy() if b is self._b else b, self._lo, self._hi)
         return x, qp.results.info
 
     def solve_chord(self, x_ref):
@@ -771,22 +794,136 @@ def solve(model: Model, motion: Motion, gh: GH = GH.IDEAL, options: Options | No
     if model.muscle_set is None:
         raise ShoulderError("load sharing needs muscles: load the model with muscles='quental' or 'delft'")
     study = _Study(model, motion, gh, options)
+    parts = segments(motion.n_frames)
+    workers = _worker_count(options, len(parts))
+    # Contiguous groups: this process solves the first, so its failure is the earliest frame's.
+    groups = [g for g in np.array_split(np.arange(len(parts)), workers) if g.size]
     bar = _progress_bar(motion.n_frames, f"{gh.value} GH") if options.progress else None
+    children = []
     try:
-        for start in range(0, motion.n_frames, _CHUNK):
-            frames = range(start, min(motion.n_frames, start + _CHUNK))
-            if gh is GH.IDEAL:
-                study.ideal(frames, bar)
-            else:
-                study.clearance(frames, bar)
+        children = [_Worker(study, [parts[i] for i in group]) for group in groups[1:]]
+        progress = None if bar is None else _Progress(bar, children)
+        study.run([parts[i] for i in groups[0]], progress)
+        for child in children:
+            child.collect(study, progress)
     finally:
+        for child in children:
+            child.stop()
         if bar is not None:
             bar.close()
     return study.results()
 
 
-_CHUNK = 128
-"""Frames whose kinematics are computed, and held in memory, together (the ideal law's paths and Hill forces)."""
+_SEGMENT_FRAMES = 128
+"""The longest segment (frames); a segment's kinematics, paths and Hill forces are held in memory together."""
+
+
+def segments(n_frames: int) -> list[range]:
+    """The independent segments a motion of ``n_frames`` is solved in, whatever the number of workers.
+
+    Each segment starts afresh: its first frame from the ideal solution (as the motion's first does) and
+    with a new QP. An even count of near-equal segments of at most ``_SEGMENT_FRAMES`` frames, so that
+    two workers get equal shares.
+    """
+    count = -(-n_frames // _SEGMENT_FRAMES)
+    count += count % 2 if count > 1 else 0
+    bounds = np.linspace(0, n_frames, count + 1).round().astype(int)
+    return [range(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
+
+
+def _worker_count(options: Options, n_segments: int) -> int:
+    import multiprocessing
+
+    if options.workers is not None:
+        if not isinstance(options.workers, int) or options.workers < 1:
+            raise ValueError(f"Options.workers={options.workers!r}: use a whole number ≥ 1, or None for every core")
+        wanted = options.workers
+    else:
+        wanted = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if not sys.platform.startswith("linux") or multiprocessing.current_process().daemon:
+        return 1
+    return max(1, min(wanted, n_segments))
+
+
+class _Worker:
+    """A forked process that solves some segments of a study and sends back their per-frame arrays."""
+
+    def __init__(self, study: "_Study", parts: list[range]):
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("fork")
+        self.frames = [k for part in parts for k in part]
+        self.done = ctx.RawValue("l", 0)  # frames solved so far, for the progress bar
+        self._conn, child_end = ctx.Pipe(duplex=False)
+        self._process = ctx.Process(target=_work, args=(study, parts, child_end, self.done), daemon=True)
+        self._process.start()
+        child_end.close()
+
+    def collect(self, study: "_Study", progress) -> None:
+        """Wait for the segments, store their arrays into ``study``; re-raise what the worker raised."""
+        while not self._conn.poll(0.1):  # (a worker that dies closes the pipe: poll is then True too)
+            if progress is not None:
+                progress.refresh()
+        try:
+            kind, payload = self._conn.recv()
+        except EOFError:
+            self._process.join()
+            raise ShoulderError(
+                f"the load-sharing worker for frames {self.frames[0]}-{self.frames[-1]} died (exit code "
+                f"{self._process.exitcode}); Options(workers=1) solves every frame in this process"
+            ) from None
+        if kind == "error":
+            raise payload
+        study.store(self.frames, payload)
+        if progress is not None:
+            progress.refresh()
+
+    def stop(self) -> None:
+        if self._process.is_alive():
+            self._process.terminate()
+        self._process.join()
+        self._conn.close()
+
+
+def _work(study: "_Study", parts, conn, done) -> None:
+    """A worker's body: solve the segments, send ("ok", arrays) or ("error", the exception)."""
+    try:
+        study.run(parts, _Counter(done))
+        message = ("ok", study.take([k for part in parts for k in part]))
+    except BaseException as exc:  # sent to the parent, which raises it
+        message = ("error", exc)
+    try:
+        conn.send(message)
+    except Exception as exc:  # an exception that cannot be pickled
+        conn.send(("error", ShoulderError(f"{type(message[1]).__name__}: {message[1]} ({exc})")))
+    conn.close()
+
+
+class _Counter:
+    """A worker's side of the progress bar: frames solved, in shared memory."""
+
+    def __init__(self, value):
+        self.value = value
+
+    def update(self, n: int) -> None:
+        self.value.value += n
+
+
+class _Progress:
+    """This process's frames and the workers' counts, on one bar."""
+
+    def __init__(self, bar, workers):
+        self.bar, self.workers, self.own = bar, workers, 0
+
+    def update(self, n: int) -> None:
+        self.own += n
+        self.refresh()
+
+    def refresh(self) -> None:
+        total = self.own + sum(w.done.value for w in self.workers)
+        if total != self.bar.n:
+            self.bar.update(total - self.bar.n)
+
 
 _SECANT_MIN_STEP = 1e-9
 """Steps (m) below which the secant model is not updated: the GH-row residual it divides by |Δd| is then
@@ -820,18 +957,49 @@ class _Study:
         self.iterations, self.qp_iterations = np.zeros(n, int), np.zeros(n, int)
         self.statuses = [""] * n
         self.q = np.array(motion.q, float)
-        self.R_gh = _rotations(motion.q[:, self.solver.gh_quat])
+        gh_joint = model.joints["gh"]
+        self.gh_rows = slice(gh_joint.idx_v, gh_joint.idx_v + 3)
+        self.R_gh = _rotations(motion.q[:, gh_joint.idx_q + 3 : gh_joint.idx_q + 7])
         # What the joint reactions need from each frame's final configuration; they are computed at the end.
         self.ext = np.zeros((n, len(setup.body_joints), 6))
         self.jacobians = np.zeros((n, 6, nv))
         self.placements = np.zeros((n, len(setup.joints), 4, 4))
         self.joint_forces = np.zeros((n, len(setup.joints), 6))
-        self.history = []  # the last frames' converged head positions, oldest first
+        self.history = []  # the segment's last converged head positions, oldest first
         # A secant (Broyden) model of how the equalities' GH rows answer a head displacement at fixed x (N/m),
         # beyond the Hertz law's K_c: the muscles' geometric stiffness, their Hill forces' change with length,
         # τ's. Carried from frame to frame; it changes how fast the iteration converges, not where.
         self.secant = np.zeros((3, 3))
-        self._buffers = None  # the ideal law's per-chunk arrays
+        self._buffers = None  # the ideal law's per-segment arrays
+
+    _PER_FRAME = ("activations", "forces", "gh_force", "translation", "thorax", "conoid", "reserves", "residual",
+                  "iterations", "qp_iterations", "q", "ext", "jacobians", "placements", "joint_forces")
+    """The arrays, indexed by frame first, that a segment fills (with ``statuses``)."""
+
+    def run(self, parts, bar=None) -> None:
+        """Solve these segments, each from a fresh start: no warm start, head positions or secant model carried in."""
+        for frames in parts:
+            for qp in (self.solver, self.hertz):
+                if qp is not None:
+                    qp.restart()
+            self.history, self.secant = [], np.zeros((3, 3))
+            if self.gh is GH.IDEAL:
+                self.ideal(frames, bar)
+            else:
+                self.clearance(frames, bar)
+
+    def take(self, frames) -> dict:
+        """The per-frame arrays of these frames (what a worker sends back)."""
+        out = {name: getattr(self, name)[frames] for name in self._PER_FRAME}
+        out["statuses"] = [self.statuses[k] for k in frames]
+        return out
+
+    def store(self, frames, arrays: dict) -> None:
+        """Put a worker's :meth:`take` of these frames in place."""
+        for name in self._PER_FRAME:
+            getattr(self, name)[frames] = arrays[name]
+        for k, status in zip(frames, arrays["statuses"]):
+            self.statuses[k] = status
 
     # -- per frame kinematics ------------------------------------------------------------------------------
 
@@ -881,7 +1049,7 @@ class _Study:
         buffers = self._buffers
         if buffers is None:
             # Allocated once per study and reused by every chunk: fresh megabytes each time would cost page faults.
-            size, W_shape = min(_CHUNK, motion.n_frames), (nb, len(self.setup.body_joints), 6)
+            size, W_shape = min(_SEGMENT_FRAMES, motion.n_frames), (nb, len(self.setup.body_joints), 6)
             buffers = self._buffers = (
                 np.zeros((size, nb)), np.zeros((size, nb, model.nv)), np.zeros((size, *W_shape)),
                 np.zeros((size, *solver._A.shape)), np.zeros((size, lay.n)),
@@ -1064,11 +1232,11 @@ class _Study:
         self._external(frames, forces_W, lines, load_wrenches)
 
     def results(self) -> Results:
-        setup, solver = self.setup, self.solver
+        setup = self.setup
         forces, moments, tau = _reactions(setup, self.ext, self.jacobians, self.placements, self.joint_forces)
         tau -= self.reserves
         # What RNEA leaves on the GH translational rows must be the GH force on the humerus (humerus axes).
-        tau[:, solver.gh_rows] -= np.einsum("nji,nj->ni", self.R_gh, self.gh_force)
+        tau[:, self.gh_rows] -= np.einsum("nji,nj->ni", self.R_gh, self.gh_force)
         return Results(
             model=self.model, motion=self.motion, gh=self.gh, options=self.options, status=tuple(self.statuses),
             activations=self.activations, forces_N=self.forces, gh_force_body_N=self.gh_force,

@@ -297,7 +297,8 @@ def run_case(case: Case) -> dict:
         motion = _motion(s["muscles"], p["subject_mass_kg"], p["subject_height_m"], s["start_deg"], s["stop_deg"], s["duration_s"], s["rate_hz"])
         model = strength_scaled(base, p["muscle_strength_scale"])
         contact = HertzContact.from_mm(head_radius_mm=p["head_radius_mm"], clearance_mm=p["clearance_mm"], stiffness_N_per_mm_n=p["stiffness_N_per_mm1_5"], exponent=1.5)
-        options = Options(contact=contact, hand_mass_kg=p["hand_mass_kg"])
+        # One process per case: the sweep's workers are its parallelism (and Dask's are daemons, which cannot fork).
+        options = Options(contact=contact, hand_mass_kg=p["hand_mass_kg"], workers=1)
         r = solve(model, motion, GH(s["gh"]), options)
         record["figures"] = _figures(r)
         record["model_data_sha256"] = base.data_hash

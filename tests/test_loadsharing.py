@@ -326,19 +326,117 @@ def test_every_hertz_start_converges_to_the_same_state(model, motion, clearance)
     assert clearance.iterations[0] >= 2
 
 
-def test_frames_solved_in_chunks_give_the_same_results(model, motion, ideal, clearance, monkeypatch):
-    """The ideal law evaluates the paths and Hill forces of up to _CHUNK frames at once, and both laws compute
-    the joint reactions after the loop: chunks of 7 frames (31 frames: 5 chunks, the last one short) must give
-    what one chunk gives, to rounding."""
+def test_segments_cover_the_motion_in_even_counts_of_equal_parts():
+    from shoulder.loadsharing import _SEGMENT_FRAMES, segments
+
+    for n in (1, 2, 31, _SEGMENT_FRAMES, _SEGMENT_FRAMES + 1, 301, 3001):
+        parts = segments(n)
+        assert [k for part in parts for k in part] == list(range(n))
+        assert max(map(len, parts)) <= _SEGMENT_FRAMES
+        assert max(map(len, parts)) - min(map(len, parts)) <= 1
+        assert len(parts) == 1 or len(parts) % 2 == 0
+    assert len(segments(_SEGMENT_FRAMES)) == 1 and len(segments(_SEGMENT_FRAMES + 1)) == 2
+
+
+_COMPARED = ("activations", "forces_N", "gh_force_body_N", "translation_body_m", "thorax_forces_N", "conoid_N",
+             "reaction_forces_N", "reaction_moments_Nm", "residual_Nm")
+
+
+@pytest.fixture()
+def short_segments(monkeypatch):
+    """Segments of at most 8 frames: the 31-frame motion is solved in 4 (8, 8, 7, 8)."""
     from shoulder import loadsharing
 
-    monkeypatch.setattr(loadsharing, "_CHUNK", 7)
-    for law, ref in ((GH.IDEAL, ideal), (GH.CLEARANCE, clearance)):
-        res = solve(model, motion, law)
-        np.testing.assert_array_equal(res.iterations, ref.iterations)
-        for name in ("activations", "forces_N", "gh_force_body_N", "translation_body_m", "thorax_forces_N", "conoid_N",
-                     "reaction_forces_N", "reaction_moments_Nm"):
-            np.testing.assert_allclose(getattr(res, name), getattr(ref, name), rtol=1e-9, atol=1e-9, err_msg=name)
+    monkeypatch.setattr(loadsharing, "_SEGMENT_FRAMES", 8)
+    assert [len(p) for p in loadsharing.segments(31)] == [8, 8, 7, 8]
+
+
+@pytest.mark.parametrize("law", [GH.IDEAL, GH.CLEARANCE])
+def test_results_do_not_depend_on_the_number_of_workers(model, motion, law, short_segments):
+    """Each segment starts afresh, so forked workers (2, or 3 for 4 segments: uneven shares) solve exactly what
+    one process solves, to ProxSuite's rounding (its last digits vary with the process's memory layout)."""
+    one = solve(model, motion, law, Options(workers=1))
+    for workers in (2, 3):
+        many = solve(model, motion, law, Options(workers=workers))
+        np.testing.assert_array_equal(many.iterations, one.iterations)
+        np.testing.assert_array_equal(many.qp_iterations, one.qp_iterations)
+        assert many.status == one.status
+        for name in _COMPARED:
+            np.testing.assert_allclose(getattr(many, name), getattr(one, name), rtol=1e-8, atol=1e-8, err_msg=f"{name}, {workers} workers")
+
+
+def test_segments_restart_but_converge_to_the_same_state(model, motion, ideal, clearance, short_segments):
+    """Four segments instead of one: each restarts its QPs (and the Hertz iteration from the ideal solution),
+    which changes the path to the solution, not the solution: the ideal law to within what two QP solvers
+    agree to (activations to 1e-6; measured 7e-8), the clearance law to its own tolerance (|Δd| < 1e-7 m, as
+    in the Hertz-start test above)."""
+    from shoulder.loadsharing import segments
+
+    res = solve(model, motion, GH.IDEAL)
+    np.testing.assert_allclose(res.activations, ideal.activations, rtol=0, atol=1e-6)
+    for name in ("gh_force_body_N", "thorax_forces_N", "reaction_forces_N"):
+        np.testing.assert_allclose(getattr(res, name), getattr(ideal, name), rtol=1e-6, atol=1e-3, err_msg=name)
+    res = solve(model, motion, GH.CLEARANCE)
+    starts = [p.start for p in segments(motion.n_frames)]
+    assert (res.iterations[starts] >= 2).all()  # each segment's first frame starts from the ideal solution
+    np.testing.assert_allclose(res.translation_body_m, clearance.translation_body_m, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(res.activations, clearance.activations, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(res.gh_force_body_N, clearance.gh_force_body_N, rtol=1e-5)
+    assert res.residual.max() <= 1e-6
+
+
+def test_a_workers_failure_names_its_frame(model, motion, short_segments):
+    """A frame in the last segment (solved by a forked worker) that cannot be balanced: the error raised in
+    the worker reaches the caller, the same as when one process solves everything."""
+    import dataclasses
+
+    a = motion.a.copy()
+    a[27] *= 1e4  # accelerations of ~1e4 rad/s²: no muscle can give that
+    bad = dataclasses.replace(motion, a=a)
+    messages = []
+    for workers in (1, 2):
+        with pytest.raises(InfeasibleFrame) as err:
+            solve(model, bad, GH.IDEAL, Options(workers=workers))
+        messages.append(str(err.value))
+    assert messages[0].startswith(f"frame 27 (t = {motion.t[27]:.4g} s), ideal:")
+    assert messages[1] == messages[0]
+
+
+def test_a_worker_that_dies_is_an_error_not_a_hang(model, motion, short_segments, monkeypatch):
+    import os
+
+    from shoulder import loadsharing
+    from shoulder.errors import ShoulderError
+
+    monkeypatch.setattr(loadsharing, "_work", lambda *args: os._exit(3))
+    with pytest.raises(ShoulderError, match=r"worker for frames 16-30 died \(exit code 3\)"):
+        solve(model, motion, GH.IDEAL, Options(workers=2))
+
+
+def test_progress_bar_counts_every_workers_frames(model, motion, short_segments, monkeypatch):
+    from shoulder import loadsharing
+
+    class Bar:
+        def __init__(self, total, label):
+            self.total, self.n, self.closed = total, 0, False
+
+        def update(self, n):
+            assert n > 0
+            self.n += n
+
+        def close(self):
+            self.closed = True
+
+    bars = []
+    monkeypatch.setattr(loadsharing, "_progress_bar", lambda total, label: bars.append(Bar(total, label)) or bars[-1])
+    solve(model, motion, GH.IDEAL, Options(workers=2, progress=True))
+    assert bars[0].n == bars[0].total == motion.n_frames and bars[0].closed
+
+
+def test_workers_must_be_a_positive_count(model, motion):
+    for bad in (0, -1, 1.5):
+        with pytest.raises(ValueError, match="Options.workers"):
+            solve(model, motion, GH.IDEAL, Options(workers=bad))
 
 
 def test_joint_reactions_function_agrees_with_the_study(model, motion, clearance):
