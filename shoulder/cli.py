@@ -76,6 +76,7 @@ def _parser() -> _Parser:
         sp.add_argument("--out", type=Path, metavar="DIR", help="write a results folder (tables, .sto, metadata.json, plots)")
         sp.add_argument("--force", action="store_true", help="replace DIR if it exists")
         sp.add_argument("--no-progress", action="store_true", help="no progress bars")
+        sp.add_argument("--workers", type=_positive(int), metavar="N", help="processes that solve the motion's segments (default: every core; 1 for this process only)")
 
     a = sub.add_parser("abduction", help="the abduction study of Quental et al. (2016)", description="Frontal-plane abduction with the Ludewig rhythm, solved with the ideal and/or the clearance GH joint.")
     a.add_argument("--start-deg", type=float, default=13.0, help="start elevation, degrees (default 13)")
@@ -147,7 +148,7 @@ def _check_out(args) -> None:
 def _solve_all(model, motion, args):
     from .loadsharing import Options, solve
 
-    options = Options(hand_mass_kg=args.hand_mass_kg, progress=_progress(args))
+    options = Options(hand_mass_kg=args.hand_mass_kg, progress=_progress(args), workers=args.workers)
     return {law.value: solve(model, motion, law, options) for law in _laws(args.gh)}
 
 

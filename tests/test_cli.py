@@ -87,6 +87,20 @@ def test_solve_a_motion_file(tmp_path, model, capsys):
     assert meta["motion"]["source"] == str(path) and list(meta["results"]) == ["ideal"]
 
 
+def test_workers_option_reaches_the_solve(tmp_path, model, capsys, monkeypatch):
+    from shoulder import loadsharing
+
+    seen = []
+    real = loadsharing.solve
+    monkeypatch.setattr(loadsharing, "solve", lambda m, mo, law, options: seen.append(options.workers) or real(m, mo, law, options))
+    path = io.write_motion(tmp_path / "abd.mot", shoulder.abduction(rate_hz=5, model=model), model)
+    code, out, _ = run(capsys, "solve", str(path), "--gh", "ideal", "--workers", "1")
+    assert code == 0, out
+    assert seen == [1]
+    code, _, err = run(capsys, "solve", str(path), "--workers", "0")
+    assert code == 2 and "--workers" in err
+
+
 @pytest.mark.parametrize(
     "content, fragment",
     [
