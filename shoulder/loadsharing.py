@@ -26,6 +26,9 @@ contact, λ_ST ≥ 0. One dense ProxSuite QP is sized once per study and warm-st
 from frame to frame and iteration to iteration; its matrices live in buffers
 allocated once, and only what changed is passed to ``update``.
 
+The motion is solved in independent segments (:func:`segments`), each from a fresh start,
+so that forked workers can solve them at once with the same results (``Options.workers``).
+
 The joint reactions come from Pinocchio's RNEA at each frame's final configuration:
 its joint forces without external forces, minus the solved external forces summed over
 each joint's subtree (RNEA's backward pass with those forces, done for all frames at
@@ -821,8 +824,8 @@ _SEGMENT_FRAMES = 128
 def segments(n_frames: int) -> list[range]:
     """The independent segments a motion of ``n_frames`` is solved in, whatever the number of workers.
 
-    Each segment starts afresh: its first frame from the ideal solution (as the motion's first does) and
-    with a new QP. An even count of near-equal segments of at most ``_SEGMENT_FRAMES`` frames, so that
+    Each segment starts afresh: its QPs re-initialised and, with the clearance law, its first frame from
+    the ideal solution (as the motion's first does). An even count of near-equal segments of at most ``_SEGMENT_FRAMES`` frames, so that
     two workers get equal shares.
     """
     count = -(-n_frames // _SEGMENT_FRAMES)
@@ -957,9 +960,7 @@ class _Study:
         self.iterations, self.qp_iterations = np.zeros(n, int), np.zeros(n, int)
         self.statuses = [""] * n
         self.q = np.array(motion.q, float)
-        gh_joint = model.joints["gh"]
-        self.gh_rows = slice(gh_joint.idx_v, gh_joint.idx_v + 3)
-        self.R_gh = _rotations(motion.q[:, gh_joint.idx_q + 3 : gh_joint.idx_q + 7])
+        self.R_gh = _rotations(motion.q[:, self.solver.gh_quat])
         # What the joint reactions need from each frame's final configuration; they are computed at the end.
         self.ext = np.zeros((n, len(setup.body_joints), 6))
         self.jacobians = np.zeros((n, 6, nv))
@@ -1048,7 +1049,7 @@ class _Study:
         (J_st, R_conoid, _, lines), tau, wrenches = self._kinematics(frames, dynamics=True)
         buffers = self._buffers
         if buffers is None:
-            # Allocated once per study and reused by every chunk: fresh megabytes each time would cost page faults.
+            # Allocated once per study and reused by every segment: fresh megabytes each time would cost page faults.
             size, W_shape = min(_SEGMENT_FRAMES, motion.n_frames), (nb, len(self.setup.body_joints), 6)
             buffers = self._buffers = (
                 np.zeros((size, nb)), np.zeros((size, nb, model.nv)), np.zeros((size, *W_shape)),
@@ -1232,11 +1233,11 @@ class _Study:
         self._external(frames, forces_W, lines, load_wrenches)
 
     def results(self) -> Results:
-        setup = self.setup
+        setup, solver = self.setup, self.solver
         forces, moments, tau = _reactions(setup, self.ext, self.jacobians, self.placements, self.joint_forces)
         tau -= self.reserves
         # What RNEA leaves on the GH translational rows must be the GH force on the humerus (humerus axes).
-        tau[:, self.gh_rows] -= np.einsum("nji,nj->ni", self.R_gh, self.gh_force)
+        tau[:, solver.gh_rows] -= np.einsum("nji,nj->ni", self.R_gh, self.gh_force)
         return Results(
             model=self.model, motion=self.motion, gh=self.gh, options=self.options, status=tuple(self.statuses),
             activations=self.activations, forces_N=self.forces, gh_force_body_N=self.gh_force,
