@@ -105,17 +105,23 @@ def bench_load_sharing(model, repeats: int = 5) -> dict:
         out[f"{gh.value}_mean_qp_iterations"] = float(np.mean(res.qp_iterations))
 
     acc: dict[str, float] = {}
+    nested: list[float] = []  # time of the timed calls inside each running timed call
 
     def timed(owner, name, block):
+        """``owner.name`` wrapped to add its own time to ``block``: exclusive of the timed calls it makes."""
         fn = getattr(owner, name)
 
         @functools.wraps(fn)
         def inner(*args, **kwargs):
+            nested.append(0.0)
             t0 = time.perf_counter()
             try:
                 return fn(*args, **kwargs)
             finally:
-                acc[block] = acc.get(block, 0.0) + time.perf_counter() - t0
+                elapsed = time.perf_counter() - t0
+                acc[block] = acc.get(block, 0.0) + elapsed - nested.pop()
+                if nested:
+                    nested[-1] += elapsed
 
         return fn, inner
 
@@ -131,12 +137,20 @@ def bench_load_sharing(model, repeats: int = 5) -> dict:
                 return attr
             return timed(self._qp, name, "QP solve (ProxSuite)")[1]
 
+    import pinocchio as pin
+
     wrapped = [
+        (pin, "computeJointJacobians", "kinematics (Pinocchio)"),
+        (pin, "forwardKinematics", "kinematics (Pinocchio)"),
+        (pin, "rnea", "RNEA (Pinocchio)"),
         (ls, "lengths_jacobian_and_lines", "paths and R"),
         (ls, "force_parts", "Hill forces"),
         (ls, "_constraint_rows", "constraint rows"),
         (ls.StaticOptimisation, "assemble", "QP build"),
         (ls.StaticOptimisation, "set_muscles", "QP build"),
+        (ls.StaticOptimisation, "set_gh_block", "QP build"),
+        (ls.StaticOptimisation, "set_frame", "QP build"),
+        (ls.StaticOptimisation, "matrices", "QP build"),
         (ls, "_reactions", "joint reactions"),
     ]
     originals = []
@@ -154,10 +168,11 @@ def bench_load_sharing(model, repeats: int = 5) -> dict:
                 ls.solve(model, motion, gh, serial)  # (a forked worker's timers would stay in the worker)
                 total = time.perf_counter() - t0
                 split = {k: v / n for k, v in acc.items()}
-                # _constraint_rows runs inside the kinematics pass; everything else timed is disjoint.
-                split["other (kinematics, RNEA, checks, results)"] = total / n - sum(split.values())
+                # Each block's time excludes the other timed blocks it calls (the paths' Pinocchio kinematics).
+                split["other (checks, bookkeeping, results)"] = total / n - sum(split.values())
                 runs.append(split)
-            out[f"{gh.value}_blocks_s"] = {k: statistics.median(r.get(k, 0.0) for r in runs) for k in runs[0]}
+            blocks = sorted({k for r in runs for k in r}, key=lambda k: k.startswith("other"))
+            out[f"{gh.value}_blocks_s"] = {k: statistics.median(r.get(k, 0.0) for r in runs) for k in blocks}
     finally:
         proxqp.dense.QP = dense
         for owner, name, fn in originals:

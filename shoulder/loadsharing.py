@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import gc
 import os
 import sys
 from dataclasses import dataclass, field
@@ -859,7 +860,16 @@ class _Worker:
         self.done = ctx.RawValue("l", 0)  # frames solved so far, for the progress bar
         self._conn, child_end = ctx.Pipe(duplex=False)
         self._process = ctx.Process(target=_work, args=(study, parts, child_end, self.done), daemon=True)
-        self._process.start()
+        # The worker shares this process's pages until it writes them. Frozen, the objects made so far are
+        # left out of the collector's passes, which would otherwise touch (and so copy) all of them.
+        freeze = gc.get_freeze_count() == 0  # (not when the caller froze objects of its own)
+        if freeze:
+            gc.freeze()
+        try:
+            self._process.start()
+        finally:
+            if freeze:
+                gc.unfreeze()
         child_end.close()
 
     def collect(self, study: "_Study", progress) -> None:
@@ -890,6 +900,7 @@ class _Worker:
 
 def _work(study: "_Study", parts, conn, done) -> None:
     """A worker's body: solve the segments, send ("ok", arrays) or ("error", the exception)."""
+    gc.disable()  # a short life: its few reference cycles go with it
     try:
         study.run(parts, _Counter(done))
         message = ("ok", study.take([k for part in parts for k in part]))
