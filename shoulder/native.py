@@ -1,9 +1,11 @@
-"""The compiled kernels: muscle-path wrapping and assembly in C, with the reference's signatures.
+"""The compiled kernels: muscle-path wrapping and assembly, and cartilage pressure, in C.
 
 :mod:`shoulder.wrapping` holds the numpy reference of each wrap, written to be read;
 this module runs the same algorithms compiled (``shoulder/csrc``), for the hot path of
 :mod:`shoulder.muscles`. The tests run every wrap case against both and require them
 to agree: to rounding for the closed forms, to the Newton tolerance for the ellipsoid.
+Likewise the elastic foundation of :mod:`shoulder.pressure` and its force match
+(``pressure.c``): the numpy reference is ``shoulder.pressure._evaluate`` / ``_newton``.
 
 The library is built once per version of the sources: by the wheel build, or, in a
 source checkout, on first use (about a second, with the system's C compiler), into
@@ -15,13 +17,18 @@ from __future__ import annotations
 import ctypes
 import os
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from . import _build_native
 from .wrapping import SURFACE_TOL, EllipsoidState, WrapResult, _per_row, _rows, _sides
 
-__all__ = ["library", "wrap_sphere", "wrap_cylinder", "wrap_ellipsoid"]
+__all__ = [
+    "library", "wrap_sphere", "wrap_cylinder", "wrap_ellipsoid",
+    "PressureMesh", "PressureMatch", "PressureMatcher", "pressure_evaluate", "pressure_match", "pressure_summary",
+    "pressure_vector_unit",
+]  # fmt: skip
 
 _HERE = Path(__file__).resolve().parent
 _LIB = None
@@ -35,6 +42,11 @@ _SIGNATURES = {
     "sh_wrap_cylinder": ((_I, _P, _P, _P, _P, _P, _D, _P, _P, _P, _P, _P, _P), None),
     "sh_wrap_ellipsoid": ((_I, _P, _P, _P, _D, _D, _I, _I, _P, _P, _P, _P, _P, _P, _P, _P), _I),
     "sh_paths": ((_P, _P, _P), _I),
+    "sh_pressure_balls": ((_I, _P, _P), None),
+    "sh_pressure_evaluate": ((_I, _P, _P, _P, _P, _D, _D, _I, _D, _D, _P, _P, _P, _P), _I),
+    "sh_pressure_match": ((_I, _P, _P, _P, _P, _D, _D, _I, _D, _D, _D, _P, _D, _I, _P, _P, _P, _P), _I),
+    "sh_pressure_summary": ((_I, _P, _P, _P, _P, _P), None),
+    "sh_pressure_vector_unit": ((_I,), _I),
 }
 
 
@@ -218,3 +230,164 @@ class PathWorkspace:
         """All paths at the placements in ``body_H``; with ``lines`` also W. Returns the ellipsoid rows not converged."""
         self.struct.W = self._W_address if lines else None
         return self.kernel.function(*self._args)
+
+
+# ----------------------------------------------------------------------------- cartilage pressure
+
+LAWS = {"linear": 0, "neo-Hookean": 1, "exponential": 2}
+"""Kernel codes of the layer laws (SH_LAW_*), by the value of :class:`shoulder.pressure.LayerLaw`."""
+
+PRESSURE_CONVERGED, PRESSURE_STRAIN, PRESSURE_STALLED = 0, 1, 2
+"""Outcomes of :func:`pressure_match` (SH_PRESSURE_*): matched; the force needs more than 90 % strain; Newton stalled."""
+
+PRESSURE_BLOCK = 8  # SH_PRESSURE_BLOCK: nodes per pruning ball
+
+UNITS = {"c": 0, "avx": 1}
+"""The vector units of the pressure passes (SH_UNIT_*): plain C, and AVX where the CPU has it."""
+
+
+def pressure_vector_unit(unit: str | None = None) -> str:
+    """The vector unit the pressure kernels use (``"avx"`` where the CPU has it, else ``"c"``); ``unit`` chooses it.
+
+    The two give the same results to the bit (tests/test_native_pressure.py compares them); the choice is for
+    the tests, and is not thread-safe.
+    """
+    if unit is not None and unit not in UNITS:
+        raise ValueError(f"unit must be one of {sorted(UNITS)}; got {unit!r}")
+    code = library().sh_pressure_vector_unit(-1 if unit is None else UNITS[unit])
+    return next(name for name, c in UNITS.items() if c == code)
+
+
+class PressureMesh:
+    """A cap mesh's nodes as the pressure kernels take them: constant, one per mesh (safe to share between threads).
+
+    Parameters
+    ----------
+    points_m, normals : (m, 3)
+        Node positions from O and their unit normals (kept transposed, one row per coordinate).
+    areas_m2 : (m,)
+    outer : (m,) bool
+        The nodes of the outermost ring (for the summary's edge flag).
+    """
+
+    def __init__(self, points_m, normals, areas_m2, outer):
+        points, normals = np.asarray(points_m, float), np.asarray(normals, float)
+        if points.ndim != 2 or points.shape[1] != 3 or normals.shape != points.shape:
+            raise ValueError(f"points_m and normals must both be (m, 3); got {points.shape} and {normals.shape}")
+        m = len(points)
+        areas, outer = np.asarray(areas_m2, float), np.asarray(outer, bool)
+        if areas.shape != (m,) or outer.shape != (m,):
+            raise ValueError(f"areas_m2 and outer must be ({m},); got {areas.shape} and {outer.shape}")
+        self.m = m
+        self.xyz = np.ascontiguousarray(points.T)
+        self.uvw = np.ascontiguousarray(normals.T)
+        self.areas = np.ascontiguousarray(areas)
+        self.outer = np.ascontiguousarray(outer, np.uint8)
+        lib = library()
+        self.balls = np.zeros(((m + PRESSURE_BLOCK - 1) // PRESSURE_BLOCK, 4))  # the pruning balls: centre, radius
+        lib.sh_pressure_balls(m, _ptr(self.xyz), _ptr(self.balls))
+        self._nodes = (m, _ptr(self.xyz), _ptr(self.uvw), _ptr(self.areas), _ptr(self.balls))
+        self._summary_nodes = (m, _ptr(self.xyz), _ptr(self.areas), _ptr(self.outer))
+        self._match_fn, self._summary_fn = lib.sh_pressure_match, lib.sh_pressure_summary
+
+
+def _law_args(law, k1, k2) -> tuple[int, float, float]:
+    if law not in LAWS.values():
+        raise ValueError(f"law must be one of the codes {sorted(LAWS.values())} ({', '.join(LAWS)}); got {law!r}")
+    return int(law), float(k1), float(k2)
+
+
+def _no_memory(status):
+    if status < 0:
+        raise MemoryError("the pressure kernel could not allocate its scratch")
+
+
+def pressure_evaluate(mesh: PressureMesh, head_radius_m, thickness_m, law, k1, k2, H):
+    """Compiled :func:`shoulder.pressure._evaluate`: pressure (m,), force (3,) and ∂force/∂H (3, 3) at H (3,).
+
+    ``law`` is a code of :data:`LAWS`, with ``k1, k2``: M (linear), C10 (neo-Hookean), or α and β (exponential).
+    """
+    H = np.ascontiguousarray(H, float)
+    if H.shape != (3,):
+        raise ValueError(f"H must be (3,); got {H.shape}")
+    p, force, J = np.empty(mesh.m), np.empty(3), np.empty((3, 3))
+    status = library().sh_pressure_evaluate(*mesh._nodes, float(head_radius_m), float(thickness_m), *_law_args(law, k1, k2), _ptr(H), _ptr(p), _ptr(force), _ptr(J))
+    _no_memory(status)
+    return p, force, J
+
+
+class PressureMatch(NamedTuple):
+    """What :func:`pressure_match` returns."""
+
+    status: int  # PRESSURE_CONVERGED, PRESSURE_STRAIN or PRESSURE_STALLED
+    H: np.ndarray  # (3,) the last iterate
+    iterations: int  # Newton iterations when converged, else 0
+    p: np.ndarray  # (m,) its pressure when converged, else zeros
+    force: np.ndarray  # (3,) its force
+    summary: tuple | None  # with summary=True and converged: pressure_summary(mesh, p)
+
+
+# A match's buffer (doubles): F, H, force, the iteration count (an int64), the summary, then p.
+_F, _H, _FORCE, _IT, _SUM, _P0 = 0, 3, 6, 9, 10, 17
+
+
+class PressureMatcher:
+    """The compiled force match for one mesh, layer law, head and tolerance: ``matcher(F)`` per force.
+
+    Holds one buffer for its calls, so one matcher serves one thread; :func:`pressure_match` makes one per call.
+    """
+
+    def __init__(self, mesh: PressureMesh, head_radius_m, thickness_m, law, k1, k2, clearance_m, tolerance, max_iterations):
+        law, k1, k2 = _law_args(law, k1, k2)
+        self.mesh = mesh
+        self._buf = np.zeros(_P0 + mesh.m)
+        a = self._address = _ptr(self._buf)
+        self._call = (
+            mesh._match_fn, (*mesh._nodes, float(head_radius_m), float(thickness_m), law, k1, k2, float(clearance_m), a),
+            (float(tolerance), int(max_iterations), a + 8 * _H, a + 8 * _IT, a + 8 * _P0, a + 8 * _FORCE),
+        )  # fmt: skip
+
+    def __call__(self, F, *, summary=False) -> PressureMatch:
+        """The match of F (3,): non-zero, pointing into the cap (−F/|F| inside the rim), the clearance positive.
+
+        ``summary`` adds :func:`pressure_summary` of a matched pressure.
+        """
+        buf, a = self._buf, self._address
+        buf[_F:_F + 3] = F
+        fn, head, tail = self._call
+        status = fn(*head, *tail)
+        _no_memory(status)
+        if status != PRESSURE_CONVERGED:
+            return PressureMatch(int(status), buf[_H:_H + 3].copy(), 0, np.zeros(self.mesh.m), buf[_FORCE:_FORCE + 3].copy(), None)
+        sums = None
+        if summary:
+            self.mesh._summary_fn(*self.mesh._summary_nodes, a + 8 * _P0, a + 8 * _SUM)
+            sums = _sums(buf[_SUM:_SUM + 7])
+        iterations = int(buf[_IT:_IT + 1].view(np.int64)[0])
+        return PressureMatch(int(status), buf[_H:_H + 3].copy(), iterations, buf[_P0:].copy(), buf[_FORCE:_FORCE + 3].copy(), sums)
+
+
+def pressure_match(mesh: PressureMesh, head_radius_m, thickness_m, law, k1, k2, clearance_m, F, tolerance, max_iterations, *, summary=False) -> PressureMatch:
+    """Compiled force match of :func:`shoulder.pressure.contact_pressure` (``force_N=F``), after its off-cap check.
+
+    F (3,) must be non-zero and point into the cap (−F/|F| inside the rim), and ``clearance_m`` (the cap's
+    radius less the head's) positive. ``summary`` adds :func:`pressure_summary` of a matched pressure.
+    """
+    F = np.asarray(F, float)
+    if F.shape != (3,):
+        raise ValueError(f"F must be (3,); got {F.shape}")
+    return PressureMatcher(mesh, head_radius_m, thickness_m, law, k1, k2, clearance_m, tolerance, max_iterations)(F, summary=summary)
+
+
+def _sums(out) -> tuple:
+    return float(out[0]), out[1:4].copy(), float(out[4]), float(out[5]), bool(out[6])
+
+
+def pressure_summary(mesh: PressureMesh, p) -> tuple:
+    """The sums of :func:`shoulder.pressure._record` for the pressure p (m,): (Σ p A, Σ p A x (3,), peak, loaded area, edge loaded)."""
+    p = np.ascontiguousarray(p, float)
+    if p.shape != (mesh.m,):
+        raise ValueError(f"p must be ({mesh.m},); got {p.shape}")
+    out = np.empty(7)
+    mesh._summary_fn(*mesh._summary_nodes, _ptr(p), _ptr(out))
+    return _sums(out)

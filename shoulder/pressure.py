@@ -34,6 +34,14 @@ head position that makes the integrated pressure equal a given contact force (Ne
 3 coordinates of H, with the exact Jacobian). The centroid is G = Σ p_i A_i x_i / Σ p_i A_i,
 paper 002's Σ P_i x_i / Σ P_i with area weights (the two agree on a uniform mesh).
 
+Computation. :func:`contact_pressure` runs compiled (``shoulder/csrc/pressure.c``, through
+:mod:`shoulder.native`): one call per force does the whole match, the bracket, the 1-D and the 3-D
+Newton, with the same constants and stopping rules as the numpy functions here. Those,
+``_evaluate`` (the foundation at one head position), ``_newton`` and ``_record``, stay as the
+readable reference; ``_reference_contact_pressure`` runs it whole, and the tests require the two to
+agree (the same outcome, error message and iteration count, the head position to rounding; see
+``tests/test_native_pressure.py``, and docs/stability_and_pressure.md, "Speed", for the times).
+
 References
 ----------
 An KN, Himeno S, Tsumura H, Kawai T, Chao EYS. Pressure distribution on articular surfaces:
@@ -52,6 +60,9 @@ normal and osteoarthritic joints. Clin Biomech 17:630-639, 2002 (paper 002): the
 from __future__ import annotations
 
 import enum
+import functools
+import math
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -244,7 +255,7 @@ class Pressure:
 
 
 def _evaluate(mesh: CapMesh, layers: CartilageLayers, head_radius_m: float, H: np.ndarray):
-    """Pressure (m,), force (3,) and ∂force/∂H (3, 3) at head centre H.
+    """Pressure (m,), force (3,) and ∂force/∂H (3, 3) at head centre H: the numpy reference of ``sh_pressure_evaluate``.
 
     Only the nodes the head overlaps carry pressure (p = p' = 0 elsewhere), so the sums run over
     those alone: a few hundred of the mesh's nodes at most.
@@ -266,7 +277,118 @@ def _evaluate(mesh: CapMesh, layers: CartilageLayers, head_radius_m: float, H: n
     return p, force, J
 
 
+# ----------------------------------------------------------------------------------------------
+# The compiled kernels (shoulder/csrc/pressure.c): the same computations as _evaluate, _newton and _record
+
+
+@dataclass(frozen=True, eq=False)
+class _Compiled:
+    """What the kernels need of a mesh: its nodes laid out for them, and the cap's frame G."""
+
+    nodes: object  # shoulder.native.PressureMesh
+    frame: np.ndarray
+
+
+_COMPILED: "weakref.WeakKeyDictionary[CapMesh, _Compiled]" = weakref.WeakKeyDictionary()
+
+
+def _compiled(mesh: CapMesh) -> _Compiled:
+    """The kernels' copy of a mesh (made on first use; a CapMesh is not to be changed in place)."""
+    found = _COMPILED.get(mesh)
+    if found is None:
+        from .native import PressureMesh
+
+        found = _COMPILED[mesh] = _Compiled(PressureMesh(mesh.points_m, mesh.normals, mesh.areas_m2, mesh.outer), mesh.cap.frame)
+    return found
+
+
+def _law(layers: CartilageLayers) -> tuple[int, float, float]:
+    """The kernels' code of the layer law and its two parameters (k1, k2)."""
+    from .native import LAWS
+
+    if layers.law is LayerLaw.LINEAR:
+        return LAWS["linear"], layers.confined_modulus_Pa, 0.0
+    if layers.law is LayerLaw.NEO_HOOKEAN:
+        return LAWS["neo-Hookean"], layers.c10_Pa, 0.0
+    return LAWS["exponential"], layers.alpha_Pa, layers.beta
+
+
+def _evaluate_compiled(mesh: CapMesh, layers: CartilageLayers, head_radius_m: float, H: np.ndarray):
+    """:func:`_evaluate` by the compiled kernel: the same pressure, force and ∂force/∂H, to rounding."""
+    from .native import pressure_evaluate
+
+    return pressure_evaluate(_compiled(mesh).nodes, head_radius_m, layers.thickness_m, *_law(layers), H)
+
+
+def _record_compiled(mesh, head_radius_m, H, p, force, iterations, summary=None) -> Pressure:
+    """:func:`_record` with the kernel's sums (``summary``: ``shoulder.native.pressure_summary`` of p, computed if not given)."""
+    compiled = _compiled(mesh)
+    if summary is None:
+        from .native import pressure_summary
+
+        summary = pressure_summary(compiled.nodes, p)
+    total, moment, peak, area, edge = summary
+    G = moment / total if total > 0 else np.zeros(3)
+    local = compiled.frame.T @ G
+    clearance = mesh.cap.sphere_radius_m - head_radius_m
+    return Pressure(
+        mesh=mesh, pressure_Pa=p, displacement_m=H, force_N=force, peak_Pa=peak, area_m2=area,
+        centroid_m=G, centroid_plane_m=local[:2], approach_m=math.sqrt(H.dot(H)) - clearance,  # = np.linalg.norm(H) - clearance
+        edge_loaded=edge, iterations=iterations,
+    )  # fmt: skip
+
+
+def _matcher(mesh, layers, head_radius_m, tolerance, max_iterations):
+    """The compiled force match of a mesh, layers and head (``shoulder.native.PressureMatcher``)."""
+    from .native import PressureMatcher
+
+    clearance = mesh.cap.sphere_radius_m - head_radius_m
+    return PressureMatcher(_compiled(mesh).nodes, head_radius_m, layers.thickness_m, *_law(layers), clearance, tolerance, max_iterations)
+
+
+def _match_compiled(mesh, layers, head_radius_m, F, tolerance, max_iterations, matcher=None) -> Pressure:
+    """The force match of :func:`contact_pressure` after its off-cap check, compiled (``sh_pressure_match``).
+
+    ``matcher``: :func:`_matcher` of the same arguments, to reuse for many forces.
+    """
+    from .native import PRESSURE_CONVERGED, PRESSURE_STRAIN
+
+    matcher = _matcher(mesh, layers, head_radius_m, tolerance, max_iterations) if matcher is None else matcher
+    res = matcher(F, summary=True)
+    if res.status == PRESSURE_STRAIN:
+        raise GeometryError(_strain_message(float(np.linalg.norm(F)), layers.thickness_m))
+    if res.status != PRESSURE_CONVERGED:
+        raise GeometryError(_stalled_message(F, max_iterations))
+    return _record_compiled(mesh, head_radius_m, res.H, res.p, res.force, res.iterations, res.summary)
+
+
+# ----------------------------------------------------------------------------------------------
+# The numpy reference (and the part the two implementations share)
+
+
+def _off_cap_message(F, angle_rad, rim_angle_rad) -> str:
+    return (
+        f"the force {np.round(F, 2).tolist()} N points {np.rad2deg(angle_rad):.1f}° from the glenoid axis, beyond the rim "
+        f"({np.rad2deg(rim_angle_rad):.1f}° in that direction): the head leaves the glenoid, no pressure carries it"
+    )
+
+
+def _strain_message(magnitude, h) -> str:
+    return (
+        f"a contact force of {magnitude:.1f} N needs more than {100 * _MAX_STRAIN:.0f} % strain of the "
+        f"{1e3 * h:.2f} mm of cartilage on this cap: the layer law is outside its range"
+    )
+
+
+def _stalled_message(F, max_iterations) -> str:
+    return (
+        f"the pressure did not match the contact force {np.round(F, 2).tolist()} N in {max_iterations} Newton iterations"
+        "; the contact is probably at the rim: check the stability ratio"
+    )
+
+
 def _record(mesh, layers, head_radius_m, H, p, force, iterations) -> Pressure:
+    """The :class:`Pressure` of head centre H and its pressure p (numpy; the reference of :func:`_record_compiled`)."""
     pa = p * mesh.areas_m2
     total = float(pa.sum())
     G = (pa @ mesh.points_m) / total if total > 0 else np.zeros(3)
@@ -308,6 +430,27 @@ def contact_pressure(
         When the force points outside the cap (the head would leave the glenoid) or the
         match needs more than 90 % strain.
     """
+    return _contact_pressure(mesh, layers, head_radius_m, displacement_m, force_N, tolerance, max_iterations, compiled=True)
+
+
+def _reference_contact_pressure(
+    mesh: CapMesh,
+    layers: CartilageLayers | None = None,
+    *,
+    head_radius_m: float,
+    displacement_m=None,
+    force_N=None,
+    tolerance: float = 1e-5,
+    max_iterations: int = 60,
+) -> Pressure:
+    """:func:`contact_pressure` by the numpy reference (``_evaluate``, ``_newton``, ``_record``): slow, written to be read.
+
+    The compiled kernel must agree with it (tests/test_native_pressure.py).
+    """
+    return _contact_pressure(mesh, layers, head_radius_m, displacement_m, force_N, tolerance, max_iterations, compiled=False)
+
+
+def _contact_pressure(mesh, layers, head_radius_m, displacement_m, force_N, tolerance, max_iterations, *, compiled: bool) -> Pressure:
     layers = CartilageLayers() if layers is None else layers
     cap = mesh.cap
     clearance = cap.sphere_radius_m - head_radius_m
@@ -317,6 +460,9 @@ def contact_pressure(
         raise ValueError("give exactly one of displacement_m (the head's position) and force_N (the contact force to carry)")
     if displacement_m is not None:
         H = np.asarray(displacement_m, float)
+        if compiled:
+            p, force, _ = _evaluate_compiled(mesh, layers, head_radius_m, H)
+            return _record_compiled(mesh, head_radius_m, H.copy(), p, force, 0)
         p, force, _ = _evaluate(mesh, layers, head_radius_m, H)
         return _record(mesh, layers, head_radius_m, H, p, force, 0)
     F = np.asarray(force_N, float)
@@ -328,19 +474,15 @@ def contact_pressure(
         from .glenoid import stability
 
         s = stability(cap, F)
-        raise GeometryError(
-            f"the force {np.round(F, 2).tolist()} N points {np.rad2deg(s.angle_rad[0]):.1f}° from the glenoid axis, beyond the rim "
-            f"({np.rad2deg(s.rim_angle_rad[0]):.1f}° in that direction): the head leaves the glenoid, no pressure carries it"
-        )
+        raise GeometryError(_off_cap_message(F, s.angle_rad[0], s.rim_angle_rad[0]))
+    if compiled:
+        return _match_compiled(mesh, layers, head_radius_m, F, tolerance, max_iterations)
     h = layers.thickness_m
     # 1-D start along u: the overlap δ0 at which the force magnitude matches (monotone in δ0).
     lo, hi = 0.0, _MAX_STRAIN * h
     _, f_hi, _ = _evaluate(mesh, layers, head_radius_m, u * (clearance + hi))
     if np.linalg.norm(f_hi) < magnitude:
-        raise GeometryError(
-            f"a contact force of {magnitude:.1f} N needs more than {100 * _MAX_STRAIN:.0f} % strain of the "
-            f"{1e3 * h:.2f} mm of cartilage on this cap: the layer law is outside its range"
-        )
+        raise GeometryError(_strain_message(magnitude, h))
     # Safeguarded Newton on the overlap s along u: |F(u (c + s))| = |F*|, bracketed in [lo, hi].
     s = hi
     for _ in range(60):
@@ -357,15 +499,15 @@ def contact_pressure(
     p, force, J = _evaluate(mesh, layers, head_radius_m, H)
     found = _newton(mesh, layers, head_radius_m, F, H, p, force, J, tolerance, max_iterations)
     if found is None:
-        raise GeometryError(
-            f"the pressure did not match the contact force {np.round(F, 2).tolist()} N in {max_iterations} Newton iterations"
-            "; the contact is probably at the rim: check the stability ratio"
-        )
+        raise GeometryError(_stalled_message(F, max_iterations))
     return found
 
 
 def _newton(mesh, layers, head_radius_m, F, H, p, force, J, tolerance, max_iterations) -> Pressure | None:
-    """Newton on the head centre H until the pressure's resultant is F to ``tolerance`` relative; None if it stalls."""
+    """Newton on the head centre H until the pressure's resultant is F to ``tolerance`` relative; None if it stalls.
+
+    The numpy reference of the 3-D Newton of ``sh_pressure_match``.
+    """
     h, magnitude = layers.thickness_m, float(np.linalg.norm(F))
     r = force - F
     for iteration in range(1, max_iterations + 1):
@@ -404,9 +546,16 @@ def pressure_for_forces(
     ``force_error_pct`` (|Σ p A (−u) − F| / |F|), ``stability_ratio``, ``on_cap``, ``carried``.
     A force the cartilage cannot carry raises :class:`~shoulder.errors.InfeasibleFrame`.
     """
+    return _frame(_pressure_rows(geometry, np.atleast_2d(np.asarray(force_N, float)), layers, mesh or cap_mesh(geometry.cap, rings=rings, sectors=sectors)))
+
+
+def _frame(rows, index=None):
+    """The DataFrame of :func:`_pressure_rows`' columns (arrays, which pandas takes faster than lists, when there are rows)."""
     import pandas as pd
 
-    return pd.DataFrame(_pressure_rows(geometry, np.atleast_2d(np.asarray(force_N, float)), layers, mesh or cap_mesh(geometry.cap, rings=rings, sectors=sectors)))
+    if rows and len(next(iter(rows.values()))):
+        rows = {key: np.array(values) for key, values in rows.items()}
+    return pd.DataFrame(rows, index=index)
 
 
 class OffCap(enum.Enum):
@@ -419,20 +568,53 @@ class OffCap(enum.Enum):
 def _pressure_rows(geometry, forces, layers, mesh, *, label=None, off_cap=OffCap.RAISE):
     from .glenoid import stability
 
+    layers = CartilageLayers() if layers is None else layers
+    head_radius_m = geometry.contact.head_radius_m
     rows = {k: [] for k in (
         "peak_MPa", "area_mm2", "centroid_anterior_mm", "centroid_superior_mm",
         "centroid_x_mm", "centroid_y_mm", "centroid_z_mm", "approach_mm", "edge_loaded", "force_N", "force_error_pct",
         "stability_ratio", "on_cap", "carried",
     )}  # fmt: skip
-    for k, F in enumerate(forces):
-        magnitude = float(np.linalg.norm(F))
-        ratio = float(stability(geometry.cap, F).ratio[0]) if magnitude > 0 else 0.0
-        try:
-            res = contact_pressure(mesh, layers, head_radius_m=geometry.contact.head_radius_m, force_N=F)
-        except GeometryError as err:
-            where = label(k) if label is not None else f"force {k}"
+    # Each frame is what contact_pressure(mesh, layers, head_radius_m=…, force_N=F) gives, and the stability
+    # ratio of F on geometry's cap. For the regular frames (F finite and non-zero, a head that fits the cap)
+    # the work common to both is done once for all of them, elementwise, with the same results: the stability
+    # of the frames (the ratio; the angles of the off-cap message) and whether each F points into the cap.
+    # The others take the general path (contact_pressure raises or returns what it does for them).
+    magnitudes = [math.sqrt(F.dot(F)) for F in forces]  # = float(np.linalg.norm(F)), as contact_pressure has it
+    regular = np.isfinite(forces).all(axis=1) & (np.array(magnitudes) > 0)
+    if not mesh.cap.sphere_radius_m - head_radius_m > 0:
+        regular[:] = False
+    slot = (np.cumsum(regular) - 1).tolist()
+    if regular.any():
+        matcher = _matcher(mesh, layers, head_radius_m, 1e-5, 60)  # contact_pressure's tolerance and max_iterations
+        F_regular = forces[regular]
+        on_geometry_cap = stability(geometry.cap, F_regular)
+        on_mesh_cap = on_geometry_cap if mesh.cap == geometry.cap else stability(mesh.cap, F_regular)
+        ratios = on_geometry_cap.ratio.tolist()
+        inside = mesh.cap.contains(-F_regular / np.array(magnitudes)[regular][:, None]).tolist()
+    for k, (F, is_regular) in enumerate(zip(forces, regular.tolist())):
+        magnitude = magnitudes[k]
+        failure = None  # why F is not carried: the message, or a function that makes it (only to be raised)
+        if is_regular:
+            j = slot[k]
+            ratio = ratios[j]
+            if inside[j]:
+                try:
+                    res = _match_compiled(mesh, layers, head_radius_m, F, 1e-5, 60, matcher)
+                except GeometryError as err:
+                    failure = str(err)
+            else:
+                failure = functools.partial(_off_cap_message, F, on_mesh_cap.angle_rad[j], on_mesh_cap.rim_angle_rad[j])
+        else:
+            ratio = float(stability(geometry.cap, F).ratio[0]) if magnitude > 0 else 0.0
+            try:
+                res = contact_pressure(mesh, layers, head_radius_m=head_radius_m, force_N=F)
+            except GeometryError as err:
+                failure = str(err)
+        if failure is not None:
             if off_cap is OffCap.RAISE:
-                raise InfeasibleFrame(f"{where}: {err}") from None
+                where = label(k) if label is not None else f"force {k}"
+                raise InfeasibleFrame(f"{where}: {failure if isinstance(failure, str) else failure()}") from None
             for key in rows:
                 rows[key].append(np.nan)
             rows["force_N"][-1], rows["stability_ratio"][-1] = magnitude, ratio
@@ -447,7 +629,8 @@ def _pressure_rows(geometry, forces, layers, mesh, *, label=None, off_cap=OffCap
         rows["approach_mm"].append(1e3 * res.approach_m if magnitude > 0 else 0.0)
         rows["edge_loaded"].append(res.edge_loaded)
         rows["force_N"].append(magnitude)
-        rows["force_error_pct"].append(100.0 * float(np.linalg.norm(res.force_N - F)) / magnitude if magnitude > 0 else 0.0)
+        error = res.force_N - F
+        rows["force_error_pct"].append(100.0 * math.sqrt(error.dot(error)) / magnitude if magnitude > 0 else 0.0)
         rows["stability_ratio"].append(ratio)
         rows["on_cap"].append(True)
         rows["carried"].append(True)
@@ -514,7 +697,7 @@ def pressure_for_results(
     t = results.t
     mesh = cap_mesh(geometry.cap, rings=rings, sectors=sectors)
     rows = _pressure_rows(geometry, forces, layers, mesh, label=lambda k: f"frame {k} (t = {t[k]:.4g} s)", off_cap=off_cap)
-    return pd.DataFrame(rows, index=pd.Index(t, name="time_s"))
+    return _frame(rows, index=pd.Index(t, name="time_s"))
 
 
 

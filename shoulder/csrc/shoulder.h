@@ -1,13 +1,15 @@
-/* Compiled kernels of shoulder: muscle-path wrapping and path assembly.
+/* Compiled kernels of shoulder: muscle-path wrapping and path assembly, cartilage pressure.
  *
- * These are C ports of the numpy reference implementations in shoulder/wrapping.py
- * and shoulder/muscles.py, with the same algorithms, conventions and results (to
- * rounding for the closed forms, to the Newton tolerance for the ellipsoid). The
+ * These are C ports of the numpy reference implementations in shoulder/wrapping.py,
+ * shoulder/muscles.py and shoulder/pressure.py, with the same algorithms, conventions
+ * and results (to rounding for the closed forms, to the Newton tolerance for the
+ * ellipsoid, to rounding for the pressure and its force match). The
  * Python side (shoulder/native.py) builds this library, loads it with ctypes and
  * tests every kernel against its reference.
  *
  * Conventions: arrays are C-contiguous doubles (int64 for indices, uint8 for
- * flags); points are rows of 3; rotations are row-major 3x3. SI units (metres).
+ * flags); points are rows of 3 (a pressure mesh's nodes: three rows of m, one per
+ * coordinate); rotations are row-major 3x3. SI units (metres).
  */
 #ifndef SHOULDER_KERNELS_H
 #define SHOULDER_KERNELS_H
@@ -90,5 +92,60 @@ typedef struct {
  * Returns the number of ellipsoid rows that did not converge, or -1 if n_bodies
  * exceeds SH_MAX_BODIES. */
 int64_t sh_paths(const sh_path_model *m, const double *body_H, sh_path_out *out);
+
+/* ---------------------------------------------------------------- cartilage pressure
+ * The elastic foundation of shoulder.pressure on a cap mesh of m nodes: points and
+ * normals (3, m), one row per coordinate (the transposes of CapMesh.points_m and
+ * normals), from O; areas (m); balls ((m + 7) / 8, 4) from sh_pressure_balls, or NULL
+ * (the kernel then computes them). law is one of SH_LAW_*, with its parameters k1, k2:
+ * the confined modulus M (linear), C10 (neo-Hookean), α and β (exponential), Pa.
+ * head_radius r_H and thickness h (both layers) in m. */
+#define SH_LAW_LINEAR 0
+#define SH_LAW_NEO_HOOKEAN 1
+#define SH_LAW_EXPONENTIAL 2
+
+#define SH_PRESSURE_BLOCK 8 /* nodes per pruning ball */
+
+/* The pruning balls of a mesh: for each run of SH_PRESSURE_BLOCK nodes (the last may be
+ * shorter), the centre (3) and radius (1) of a ball that holds them. The passes skip a
+ * run whose ball cannot reach the head. */
+void sh_pressure_balls(int64_t m, const double *points, double *balls);
+
+/* Outcomes of sh_pressure_evaluate and sh_pressure_match. */
+#define SH_PRESSURE_CONVERGED 0  /* |F(H) − F| ≤ tolerance |F| (sh_pressure_evaluate: done) */
+#define SH_PRESSURE_STRAIN 1     /* the force needs more than 90 % strain */
+#define SH_PRESSURE_STALLED 2    /* the Newton iteration stalled or ran out of iterations */
+#define SH_PRESSURE_NO_MEMORY -1 /* no room for the kernel's scratch */
+
+/* shoulder.pressure._evaluate at the head centre H (3): pressure p (m), force (3) and
+ * its Jacobian dF/dH J (3, 3). Returns 0 or SH_PRESSURE_NO_MEMORY. */
+int64_t sh_pressure_evaluate(int64_t m, const double *points, const double *normals, const double *areas,
+                             const double *balls, double head_radius, double thickness, int64_t law, double k1,
+                             double k2, const double *H, double *p, double *force, double *J);
+
+/* The force match of shoulder.pressure.contact_pressure(..., force_N=F) after its off-cap
+ * check (F non-zero, on the cap; clearance = R − r_H > 0): the bracket at 90 % strain, the
+ * 1-D Newton along −F/|F|, then Newton on H with tolerance and max_iterations as there.
+ * Returns an SH_PRESSURE_* outcome; H (3) and force (3) are those of the last iterate,
+ * iterations the Newton iterations when converged (else 0), p (m, or NULL) the pressure
+ * of H when converged. */
+int64_t sh_pressure_match(int64_t m, const double *points, const double *normals, const double *areas,
+                          const double *balls, double head_radius, double thickness, int64_t law, double k1, double k2,
+                          double clearance, const double *F, double tolerance, int64_t max_iterations,
+                          double *H, int64_t *iterations, double *p, double *force);
+
+/* The vector unit of the pressure passes: SH_UNIT_AVX where the CPU has it, else SH_UNIT_C
+ * (plain C); both give the same results, to the bit. unit >= 0 chooses it for later calls
+ * (the best the CPU has if it has not that one), unit < 0 only asks. Returns the unit in use.
+ * For the tests: not thread-safe. (AVX needs GCC or Clang on x86-64; -DSH_NO_AVX leaves it out.) */
+#define SH_UNIT_C 0
+#define SH_UNIT_AVX 1
+int64_t sh_pressure_vector_unit(int64_t unit);
+
+/* The sums of shoulder.pressure._record for the pressure p (m) on the nodes points (3, m)
+ * of areas (m): out (7) = Σ p A, Σ p A x (3), the peak pressure, the loaded area (p > 0)
+ * and whether an outer node (outer[i] != 0) is loaded (1.0 or 0.0). */
+void sh_pressure_summary(int64_t m, const double *points, const double *areas, const uint8_t *outer, const double *p,
+                         double *out);
 
 #endif
