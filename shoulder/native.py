@@ -27,7 +27,6 @@ from .wrapping import SURFACE_TOL, EllipsoidState, WrapResult, _per_row, _rows, 
 __all__ = [
     "library", "wrap_sphere", "wrap_cylinder", "wrap_ellipsoid",
     "PressureMesh", "PressureMatch", "PressureMatcher", "pressure_evaluate", "pressure_match", "pressure_summary",
-    "pressure_vector_unit",
 ]  # fmt: skip
 
 _HERE = Path(__file__).resolve().parent
@@ -46,7 +45,6 @@ _SIGNATURES = {
     "sh_pressure_evaluate": ((_I, _P, _P, _P, _P, _D, _D, _I, _D, _D, _P, _P, _P, _P), _I),
     "sh_pressure_match": ((_I, _P, _P, _P, _P, _D, _D, _I, _D, _D, _D, _P, _D, _I, _P, _P, _P, _P), _I),
     "sh_pressure_summary": ((_I, _P, _P, _P, _P, _P), None),
-    "sh_pressure_vector_unit": ((_I,), _I),
 }
 
 
@@ -241,22 +239,6 @@ PRESSURE_CONVERGED, PRESSURE_STRAIN, PRESSURE_STALLED = 0, 1, 2
 """Outcomes of :func:`pressure_match` (SH_PRESSURE_*): matched; the force needs more than 90 % strain; Newton stalled."""
 
 PRESSURE_BLOCK = 8  # SH_PRESSURE_BLOCK: nodes per pruning ball
-
-UNITS = {"c": 0, "avx": 1}
-"""The vector units of the pressure passes (SH_UNIT_*): plain C, and AVX where the CPU has it."""
-
-
-def pressure_vector_unit(unit: str | None = None) -> str:
-    """The vector unit the pressure kernels use (``"avx"`` where the CPU has it, else ``"c"``); ``unit`` chooses it.
-
-    The two give the same results to the bit (tests/test_native_pressure.py compares them); the choice is for
-    the tests, and is not thread-safe.
-    """
-    if unit is not None and unit not in UNITS:
-        raise ValueError(f"unit must be one of {sorted(UNITS)}; got {unit!r}")
-    code = library().sh_pressure_vector_unit(-1 if unit is None else UNITS[unit])
-    return next(name for name, c in UNITS.items() if c == code)
-
 
 class PressureMesh:
     """A cap mesh's nodes as the pressure kernels take them: constant, one per mesh (safe to share between threads).

@@ -3,7 +3,7 @@
 Both run the same algorithm: the elastic foundation of ``_evaluate``, and the force match of
 ``contact_pressure`` (the bracket at 90 % strain, the 1-D safeguarded Newton, then ``_newton``),
 with the same constants and stopping rules. Only the order of the sums differs (numpy's BLAS
-blocks them; the kernel sums in four lanes), so the two must agree to rounding: the same
+blocks them; the kernel sums node by node), so the two must agree to rounding: the same
 outcome (carried, or the same error message), the same iteration count, the head position to
 ~1e-16 m. The tolerances below leave a margin of some 100× over what they measure.
 """
@@ -34,13 +34,13 @@ def mesh():
 
 @pytest.fixture(scope="module")
 def odd_mesh():
-    """35 nodes: a last pruning block of three nodes, a last quad of three lanes."""
+    """35 nodes: a last pruning block of three nodes."""
     return P.cap_mesh(NATIVE.cap, rings=5, sectors=7)
 
 
 @pytest.fixture(scope="module")
 def tiny_mesh():
-    """3 nodes: one block, one quad of three lanes."""
+    """3 nodes: a single pruning block, shorter than a full one."""
     return P.cap_mesh(NATIVE.cap, rings=1, sectors=3)
 
 
@@ -142,30 +142,6 @@ def test_compiled_jacobian_is_the_derivative_of_the_force(law, mesh):
         np.testing.assert_allclose(J, numeric, rtol=0, atol=2e-5 * np.abs(J).max())
 
 
-def test_vector_units_agree_bit_for_bit(mesh, odd_mesh, tiny_mesh, rng):
-    """AVX (where the CPU has it) and plain C: the same lanes, the same arithmetic, the same bits."""
-    if native.pressure_vector_unit() != "avx":
-        pytest.skip("this CPU has no AVX: plain C is the only unit")
-    F_all = _forces_on_cap(NATIVE.cap, rng, 40)
-    results = {}
-    try:
-        for unit in ("c", "avx"):
-            assert native.pressure_vector_unit(unit) == unit
-            out = []
-            for law in LAWS:
-                layers = P.CartilageLayers(law=law)
-                for m in (mesh, odd_mesh, tiny_mesh):
-                    for H in _positions(np.random.default_rng(1), 20):
-                        out.extend(P._evaluate_compiled(m, layers, R_HEAD, H))
-                for F in F_all:
-                    res = P._matcher(mesh, layers, R_HEAD, 1e-5, 60)(F, summary=True)
-                    out.extend([np.array([res.status, res.iterations]), res.H, res.p, res.force])
-            results[unit] = out
-    finally:
-        native.pressure_vector_unit("avx")
-    assert all(np.array_equal(a, b) for a, b in zip(results["c"], results["avx"], strict=True))
-
-
 def test_wrappers_check_their_arguments(mesh):
     nodes = P._compiled(mesh).nodes
     with pytest.raises(ValueError, match=r"H must be \(3,\)"):
@@ -178,8 +154,6 @@ def test_wrappers_check_their_arguments(mesh):
         native.pressure_summary(nodes, np.zeros(5))
     with pytest.raises(ValueError, match=r"\(m, 3\)"):
         native.PressureMesh(mesh.points_m[:, :2], mesh.normals, mesh.areas_m2, mesh.outer)
-    with pytest.raises(ValueError, match="unit must be one of"):
-        native.pressure_vector_unit("sse9")
 
 
 def test_summary_is_the_reference_record(mesh, rng):

@@ -6,8 +6,8 @@
  * safeguarded 1-D Newton along u = −F/|F|, then _newton on the three coordinates of H;
  * sh_pressure_summary is the sums of _record. Same algorithm, same constants, same stopping
  * rules as the numpy reference. The pressures are the reference's to rounding (the linear law's
- * bit for bit, with numpy's order of |x − H|²); the sums run in another order than numpy's BLAS,
- * so forces and Jacobians agree to rounding and the Newton iterates to the last digits.
+ * bit for bit, with numpy's order of |x − H|²); the sums run node by node, in another order than
+ * numpy's BLAS, so forces and Jacobians agree to rounding and the Newton iterates to the last digits.
  *
  * The foundation, for node i at x_i (from O) with unit normal u_i and area A_i:
  *
@@ -21,17 +21,22 @@
  *     exponential  p = −2 (A αβ E − B αβ / 2),   p' = 2 αβ (A' E + A E' − B' / 2),
  *                  A = λ − λ⁻², B = λ − λ⁻³, E = exp(β (2/λ + λ² − 3)).
  *
- * Speed. A force match costs some ten evaluations of the foundation, each a pass over the mesh,
- * so the passes are written for it (their loops are in pressure_lanes.h):
- * - the nodes go four at a time, each of four lanes summing its own nodes: one AVX register where
- *   the CPU has AVX (chosen at run time), else four doubles in plain C, with the same arithmetic,
- *   so that the results do not depend on the machine ("quads of doubles" below);
- * - runs of BLOCK nodes lying in a ball farther than r_H + its radius from H are skipped whole
- *   (they cannot touch the head), and quads clearly beyond r_H skip the square root;
- * - the force pass keeps what the Jacobian needs, and the Jacobian is computed only where the
- *   iteration uses it (not at rejected line-search points, not at the converged one);
+ * Speed. A force match costs six to ten evaluations of the foundation and one Jacobian fewer (one
+ * that runs out of Newton iterations: 165-180 and 64), each a plain loop over the nodes. The loops
+ * do no more than they must:
+ * - the nodes go in runs of BLOCK, each in a ball (sh_pressure_balls): a run whose ball is farther
+ *   than r_H + its radius from H is skipped whole;
+ * - a node clearly beyond r_H skips the square root;
+ * - the force pass lists the nodes in contact (with p, A p' and |x − H|), so the Jacobian and the
+ *   pressure go over those alone, and the Jacobian is computed only where the iteration uses it
+ *   (not at rejected line-search points, not at the converged one);
  * - the bracket's top is the 1-D Newton's first point, which is the 3-D Newton's start where the
  *   1-D iteration converges: each point is evaluated once.
+ * Both tests pay: the 51 matches of the 100-frame clearance abduction of
+ * docs/stability_and_pressure.md ("Speed"; 1135 force passes, 592 Jacobians, some 350 of the
+ * 1728 nodes in contact) take 3.6-3.7 ms, 4.4 ms without the balls, 4.2 ms without the test
+ * before the square root, 6.8 ms without either (medians of a C loop over them). Most of what
+ * is left is the square root and the division δ / h of each node in contact.
  */
 #include <float.h>
 #include <math.h>
@@ -48,98 +53,25 @@
 #define HALVINGS 30     /* line search: halve the step until the residual falls */
 
 #define SVD_SWEEPS 30 /* one-sided Jacobi sweeps of the 3×3 least squares (it needs ≤ 6) */
-#define BLOCK SH_PRESSURE_BLOCK /* nodes per ball of the pruning test (8: two quads) */
-
-/* ---------------------------------------------------------------- quads of doubles
- *
- * The passes take the nodes four at a time, lane l summing the nodes i ≡ l (mod 4), and add the lanes
- * at the end, (l0 + l1) + (l2 + l3). With AVX (chosen at run time, where the CPU has it) a quad is one
- * register; otherwise it is four doubles in plain C. Both do the same arithmetic lane by lane, so their
- * results are the same to the bit (tested): the machine changes the speed, not the result. Masks are
- * quads too, all ones (AVX) or 1.0 (plain C) where set; `and` keeps a lane where the mask is set, +0 elsewhere. */
-
-typedef struct {
-    double l[4];
-} q4;
-
-#define Q4_MAP2(name, op)                                                                                          \
-    static inline q4 name(q4 a, q4 b) { return (q4){{op(a.l[0], b.l[0]), op(a.l[1], b.l[1]), op(a.l[2], b.l[2]), op(a.l[3], b.l[3])}}; }
-#define ADD(x, y) ((x) + (y))
-#define SUB(x, y) ((x) - (y))
-#define MUL(x, y) ((x) * (y))
-#define DIV(x, y) ((x) / (y))
-#define GT(x, y) ((x) > (y) ? 1.0 : 0.0)
-#define MIN(x, y) ((x) < (y) ? (x) : (y)) /* as minpd: y unless x < y */
-#define AND(x, mask) ((mask) != 0.0 ? (x) : 0.0)
-static inline q4 c_set(double a) { return (q4){{a, a, a, a}}; }
-static inline q4 c_load(const double *a) { return (q4){{a[0], a[1], a[2], a[3]}}; }
-static inline void c_store(double *a, q4 x) { a[0] = x.l[0], a[1] = x.l[1], a[2] = x.l[2], a[3] = x.l[3]; }
-Q4_MAP2(c_add, ADD)
-Q4_MAP2(c_sub, SUB)
-Q4_MAP2(c_mul, MUL)
-Q4_MAP2(c_div, DIV)
-Q4_MAP2(c_gt, GT)
-Q4_MAP2(c_min, MIN)
-Q4_MAP2(c_and, AND)
-#undef ADD
-#undef SUB
-#undef MUL
-#undef DIV
-#undef GT
-#undef MIN
-#undef AND
-static inline q4 c_sqrt(q4 a) { return (q4){{sqrt(a.l[0]), sqrt(a.l[1]), sqrt(a.l[2]), sqrt(a.l[3])}}; }
-static inline int c_any(q4 mask) { return mask.l[0] != 0.0 || mask.l[1] != 0.0 || mask.l[2] != 0.0 || mask.l[3] != 0.0; }
-static inline double c_sum(q4 a) { return (a.l[0] + a.l[1]) + (a.l[2] + a.l[3]); }
-
-#if defined(__GNUC__) && defined(__x86_64__) && !defined(SH_NO_AVX) /* -DSH_NO_AVX: plain C only */
-#define HAVE_AVX 1
-#include <immintrin.h>
-#define AVX_FN __attribute__((target("avx")))
-#define AVX_OP static inline __attribute__((target("avx"), always_inline))
-AVX_OP __m256d a_set(double a) { return _mm256_set1_pd(a); }
-AVX_OP __m256d a_load(const double *a) { return _mm256_loadu_pd(a); }
-AVX_OP void a_store(double *a, __m256d x) { _mm256_storeu_pd(a, x); }
-AVX_OP __m256d a_add(__m256d a, __m256d b) { return _mm256_add_pd(a, b); }
-AVX_OP __m256d a_sub(__m256d a, __m256d b) { return _mm256_sub_pd(a, b); }
-AVX_OP __m256d a_mul(__m256d a, __m256d b) { return _mm256_mul_pd(a, b); }
-AVX_OP __m256d a_div(__m256d a, __m256d b) { return _mm256_div_pd(a, b); }
-AVX_OP __m256d a_gt(__m256d a, __m256d b) { return _mm256_cmp_pd(a, b, _CMP_GT_OQ); }
-AVX_OP __m256d a_min(__m256d a, __m256d b) { return _mm256_min_pd(a, b); }
-AVX_OP __m256d a_and(__m256d a, __m256d mask) { return _mm256_and_pd(a, mask); }
-AVX_OP __m256d a_sqrt(__m256d a) { return _mm256_sqrt_pd(a); }
-AVX_OP int a_any(__m256d mask) { return _mm256_movemask_pd(mask) != 0; }
-AVX_OP double a_sum(__m256d a)
-{
-    double l[4];
-    _mm256_storeu_pd(l, a);
-    return (l[0] + l[1]) + (l[2] + l[3]);
-}
-#else
-#define HAVE_AVX 0
-#endif
+#define BLOCK SH_PRESSURE_BLOCK /* nodes per ball of the pruning test */
 
 /* ---------------------------------------------------------------- the foundation */
 
 typedef struct {
     int64_t m;
-    const double *x[3];  /* node positions, one row per coordinate */
-    const double *u[3];  /* unit normals */
+    const double *x[3]; /* node positions, one row per coordinate */
+    const double *u[3]; /* unit normals */
     const double *areas;
+    const double *balls; /* per run of BLOCK nodes: the centre (3) and radius (1) of a ball holding them */
+    int64_t n_blocks;
     double head_radius, thickness;
     int64_t law;
     double k1, k2;
-    int64_t unit;  /* SH_UNIT_*: the passes' vector unit */
-    int64_t n_blocks;
-    const double *balls; /* per run of BLOCK nodes: the centre (3) and radius (1) of a ball holding them */
-    double *ball_xyz[3]; /* the centres by coordinate, and */
-    double *reach2;      /* (r_H + radius)², enlarged past rounding: rows of n_blocks rounded up to quads */
-    /* The last force_pass, for jacobian_pass and pressure_out: */
-    double at[3];      /* its H */
-    int64_t n_active;  /* the blocks it did not skip, */
-    int64_t *active;
-    double *p, *w, *d; /* and per node of those (m + 3, for a last partial quad): p, A p' and |x − H| */
-    void *memory;      /* reach2, p, w, d, active (and balls if computed here): one allocation */
+    /* The last force_pass: its H, and the n_on nodes in contact there (δ > 0), with their p, A p' and |x − H|. */
+    double at[3];
+    int64_t n_on, *on;
+    double *p, *w, *d;
+    void *memory; /* on, p, w, d (and the balls if computed here): one allocation */
 } foundation;
 
 static inline double dot3(const double *a, const double *b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
@@ -191,116 +123,83 @@ static int foundation_init(foundation *f, int64_t m, const double *points, const
     for (int j = 0; j < 3; j++) f->x[j] = points + j * m, f->u[j] = normals + j * m;
     f->head_radius = head_radius, f->thickness = thickness;
     f->law = law, f->k1 = k1, f->k2 = k2;
-    f->unit = sh_pressure_vector_unit(-1);
-    const int64_t nb = f->n_blocks = (m + BLOCK - 1) / BLOCK, nq = 4 * ((nb + 3) / 4);
-    f->memory = malloc((size_t)(4 * nq + (balls ? 0 : 4) * nb + 3 * (m + 3)) * sizeof(double) + (size_t)(nb + 1) * sizeof(int64_t));
+    f->n_blocks = (m + BLOCK - 1) / BLOCK;
+    f->memory = malloc((size_t)(3 * m + (balls ? 0 : 4 * f->n_blocks)) * sizeof(double) + (size_t)m * sizeof(int64_t));
     if (!f->memory) return 0;
-    f->reach2 = f->memory;
-    for (int j = 0; j < 3; j++) f->ball_xyz[j] = f->reach2 + (j + 1) * nq;
-    f->p = f->reach2 + 4 * nq, f->w = f->p + m + 3, f->d = f->w + m + 3;
-    f->active = (int64_t *)(f->d + m + 3);
-    f->n_active = 0;
+    f->p = f->memory, f->w = f->p + m, f->d = f->w + m;
+    f->on = (int64_t *)(f->d + m);
+    f->n_on = 0;
     if (!balls) {
-        double *own = (double *)(f->active + nb + 1);
+        double *own = (double *)(f->on + m);
         sh_pressure_balls(m, points, own);
         balls = own;
     }
     f->balls = balls;
-    /* No node of a ball whose centre is farther than r_H + radius from H touches the head; the
-     * enlargement (1e-9 relative) covers the rounding of the balls and of the nodes' own test. */
-    for (int64_t b = 0; b < nq; b++) { /* (past the last ball, up to a whole quad: balls that reach nothing) */
-        const double reach = b < nb ? (head_radius + balls[4 * b + 3]) * (1.0 + 1e-9) + 1e-12 : 0.0;
-        f->reach2[b] = b < nb ? reach * reach : -1.0;
-        for (int j = 0; j < 3; j++) f->ball_xyz[j][b] = b < nb ? balls[4 * b + j] : 0.0;
-    }
     return 1;
 }
 
-/* The passes, once per vector unit (pressure_lanes.h). */
-#if defined(__GNUC__)
-#define INLINE_ATTR __attribute__((always_inline))
-#else
-#define INLINE_ATTR
-#endif
-
-#define VQ q4
-#define QF(op) c_##op
-#define QNAME(fn) fn##_c
-#define QATTR
-#define QINLINE static inline INLINE_ATTR
-#include "pressure_lanes.h"
-#undef VQ
-#undef QF
-#undef QNAME
-#undef QATTR
-#undef QINLINE
-
-#if HAVE_AVX
-#define VQ __m256d
-#define QF(op) a_##op
-#define QNAME(fn) fn##_avx
-#define QATTR AVX_FN
-#define QINLINE AVX_OP
-#include "pressure_lanes.h"
-#undef VQ
-#undef QF
-#undef QNAME
-#undef QATTR
-#undef QINLINE
-#endif
-
-static int64_t forced_unit = -1; /* sh_pressure_vector_unit's choice; -1: the best the CPU has */
-
-static int64_t best_unit(void)
-{
-#if HAVE_AVX
-    __builtin_cpu_init();
-    if (__builtin_cpu_supports("avx")) return SH_UNIT_AVX;
-#endif
-    return SH_UNIT_C;
-}
-
-int64_t sh_pressure_vector_unit(int64_t unit)
-{
-    if (unit >= 0) forced_unit = unit <= best_unit() ? unit : best_unit();
-    return forced_unit >= 0 ? forced_unit : best_unit();
-}
-
-/* The force (3) at H, and in f what the Jacobian and the pressure of H need. */
+/* The force (3) at H; in f, the nodes in contact, for jacobian_pass and pressure_out. */
 static void force_pass(foundation *f, const double *H, double *force)
 {
+    const double *X = f->x[0], *Y = f->x[1], *Z = f->x[2], *U = f->u[0], *V = f->u[1], *W = f->u[2], *A = f->areas;
+    const double H0 = H[0], H1 = H[1], H2 = H[2], rh = f->head_radius, h = f->thickness, M = f->k1;
+    const double far2 = rh * rh * (1.0 + 1e-12); /* |x − H|² beyond this: δ < 0 for sure */
     const int linear = f->law == SH_LAW_LINEAR;
-#if HAVE_AVX
-    if (f->unit == SH_UNIT_AVX) {
-        if (linear) force_linear_avx(f, H, force);
-        else force_general_avx(f, H, force);
-        return;
+    int64_t *on = f->on, n = 0;
+    double *P = f->p, *Wp = f->w, *D = f->d, F0 = 0.0, F1 = 0.0, F2 = 0.0;
+    for (int64_t b = 0; b < f->n_blocks; b++) {
+        /* No node of a ball whose centre is farther than r_H + its radius from H touches the head; the
+         * enlargement (1e-9 relative) covers the rounding of the ball and of the nodes' own test. */
+        const double *ball = f->balls + 4 * b, e[3] = {ball[0] - H0, ball[1] - H1, ball[2] - H2};
+        const double reach = (rh + ball[3]) * (1.0 + 1e-9) + 1e-12;
+        if (dot3(e, e) >= reach * reach) continue;
+        const int64_t end = (b + 1) * BLOCK < f->m ? (b + 1) * BLOCK : f->m;
+        for (int64_t i = b * BLOCK; i < end; i++) {
+            const double r0 = X[i] - H0, r1 = Y[i] - H1, r2 = Z[i] - H2;
+            const double d2 = (r0 * r0 + r2 * r2) + r1 * r1; /* in the order of numpy's einsum("ij,ij->i") */
+            if (d2 >= far2) continue; /* clearly beyond r_H: no square root */
+            const double dist = sqrt(d2), delta = rh - dist;
+            if (!(delta > 0.0)) continue;
+            const double strain = delta / h, ec = strain < MAX_STRAIN ? strain : MAX_STRAIN;
+            double p, dp;
+            if (linear) p = M * ec, dp = M;
+            else hyperelastic(f, ec, &p, &dp);
+            const double pa = p * A[i];
+            F0 += pa * U[i], F1 += pa * V[i], F2 += pa * W[i];
+            on[n] = i, P[n] = p, Wp[n] = A[i] * dp, D[n] = dist;
+            n++;
+        }
     }
-#endif
-    if (linear) force_linear_c(f, H, force);
-    else force_general_c(f, H, force);
+    f->n_on = n;
+    f->at[0] = H0, f->at[1] = H1, f->at[2] = H2;
+    force[0] = -F0, force[1] = -F1, force[2] = -F2;
 }
 
-/* ∂F/∂H (3×3, row-major) at the H of the last force_pass. */
+/* ∂F/∂H (3×3, row-major) at the H of the last force_pass: −Σ u qᵀ over its nodes in contact,
+ * q = k (x − H), k = A p' / (h |x − H|), as the reference computes them. */
 static void jacobian_pass(const foundation *f, double *J)
 {
-#if HAVE_AVX
-    if (f->unit == SH_UNIT_AVX) {
-        jacobian_avx(f, J);
-        return;
+    const double *X = f->x[0], *Y = f->x[1], *Z = f->x[2], *U = f->u[0], *V = f->u[1], *W = f->u[2];
+    const double H0 = f->at[0], H1 = f->at[1], H2 = f->at[2], h = f->thickness;
+    double J00 = 0.0, J01 = 0.0, J02 = 0.0, J10 = 0.0, J11 = 0.0, J12 = 0.0, J20 = 0.0, J21 = 0.0, J22 = 0.0;
+    for (int64_t n = 0; n < f->n_on; n++) {
+        const int64_t i = f->on[n];
+        const double k = f->w[n] / (h * f->d[n]);
+        const double q0 = (X[i] - H0) * k, q1 = (Y[i] - H1) * k, q2 = (Z[i] - H2) * k;
+        J00 += U[i] * q0, J01 += U[i] * q1, J02 += U[i] * q2;
+        J10 += V[i] * q0, J11 += V[i] * q1, J12 += V[i] * q2;
+        J20 += W[i] * q0, J21 += W[i] * q1, J22 += W[i] * q2;
     }
-#endif
-    jacobian_c(f, J);
+    J[0] = -J00, J[1] = -J01, J[2] = -J02;
+    J[3] = -J10, J[4] = -J11, J[5] = -J12;
+    J[6] = -J20, J[7] = -J21, J[8] = -J22;
 }
 
 /* The pressure (m) of the last force_pass. */
 static void pressure_out(const foundation *f, double *p)
 {
     memset(p, 0, (size_t)f->m * sizeof(double));
-    for (int64_t n = 0; n < f->n_active; n++) {
-        const int64_t i0 = f->active[n] * BLOCK, i1 = i0 + BLOCK < f->m ? i0 + BLOCK : f->m;
-        memcpy(p + i0, f->p + i0, (size_t)(i1 - i0) * sizeof(double));
-    }
+    for (int64_t n = 0; n < f->n_on; n++) p[f->on[n]] = f->p[n];
 }
 
 /* ---------------------------------------------------------------- the force match */

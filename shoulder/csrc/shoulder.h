@@ -107,8 +107,8 @@ int64_t sh_paths(const sh_path_model *m, const double *body_H, sh_path_out *out)
 #define SH_PRESSURE_BLOCK 8 /* nodes per pruning ball */
 
 /* The pruning balls of a mesh: for each run of SH_PRESSURE_BLOCK nodes (the last may be
- * shorter), the centre (3) and radius (1) of a ball that holds them. The passes skip a
- * run whose ball cannot reach the head. */
+ * shorter), the centre (3) and radius (1) of a ball that holds them. The loops over the
+ * nodes skip a run whose ball cannot reach the head (a sixth of a match's time: pressure.c). */
 void sh_pressure_balls(int64_t m, const double *points, double *balls);
 
 /* Outcomes of sh_pressure_evaluate and sh_pressure_match. */
@@ -133,14 +133,6 @@ int64_t sh_pressure_match(int64_t m, const double *points, const double *normals
                           const double *balls, double head_radius, double thickness, int64_t law, double k1, double k2,
                           double clearance, const double *F, double tolerance, int64_t max_iterations,
                           double *H, int64_t *iterations, double *p, double *force);
-
-/* The vector unit of the pressure passes: SH_UNIT_AVX where the CPU has it, else SH_UNIT_C
- * (plain C); both give the same results, to the bit. unit >= 0 chooses it for later calls
- * (the best the CPU has if it has not that one), unit < 0 only asks. Returns the unit in use.
- * For the tests: not thread-safe. (AVX needs GCC or Clang on x86-64; -DSH_NO_AVX leaves it out.) */
-#define SH_UNIT_C 0
-#define SH_UNIT_AVX 1
-int64_t sh_pressure_vector_unit(int64_t unit);
 
 /* The sums of shoulder.pressure._record for the pressure p (m) on the nodes points (3, m)
  * of areas (m): out (7) = Σ p A, Σ p A x (3), the peak pressure, the loaded area (p > 0)
