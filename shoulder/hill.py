@@ -328,10 +328,15 @@ class HillParameters:
         return self.max_isometric_force_N.size
 
     @cached_property
-    def _scales(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(L0 cos α0, v_max L0 cos α0, F0 cos α0), computed once: the per-call constants of :func:`force_parts`."""
+    def _kernel(self):
+        """The compiled :func:`force_parts` of these parameters (``shoulder.native.HillKernel``), made once."""
+        from .native import HillKernel
+
         fibre_scale = self.optimal_fibre_length_m * np.cos(self.pennation_rad)
-        return fibre_scale, self.max_contraction_velocity_L0_per_s * fibre_scale, self.max_isometric_force_N * np.cos(self.pennation_rad)
+        constants = (ACTIVE_WIDTH, _ACTIVE_CLIP, FV_CONCENTRIC_CURVATURE, FV_ECCENTRIC_PLATEAU, FV_TOE_FROM, _FV_TOE_ZERO,
+                     _FV_TOE_GAIN, _FV_ECC_C, _PE_S, _PE_DEN, _PE_X_LIN)  # the order of SH_HILL_* in shoulder/csrc/shoulder.h
+        return HillKernel(fibre_scale, self.max_contraction_velocity_L0_per_s * fibre_scale,
+                          self.max_isometric_force_N * np.cos(self.pennation_rad), self.tendon_slack_length_m, constants)
 
 
 def _kinematics(params, length_m, velocity_m_s):
@@ -428,66 +433,18 @@ def force_parts(params, length_m, velocity_m_s):
         and length_m.shape == velocity_m_s.shape
         and length_m.shape[-1:] == params.max_isometric_force_N.shape
         and length_m.dtype == velocity_m_s.dtype == np.float64
-        # one non-finite entry in either makes this sum non-finite (an overflow only sends finite
-        # inputs down the validating path, which gives the same values)
-        and np.isfinite(np.vdot(length_m, velocity_m_s))
     ):
-        return _force_parts_fast(params, length_m, velocity_m_s)
+        forces = params._kernel(length_m, velocity_m_s)  # None for a non-finite entry: the checks below name it
+        if forces is not None:
+            return forces
+    return _force_parts_curves(params, length_m, velocity_m_s)
+
+
+def _force_parts_curves(params, length_m, velocity_m_s):
+    """:func:`force_parts` through the validated inputs and the curve functions: the reference of the
+    compiled kernel (``shoulder/csrc/hill.c``), which float arrays take."""
     l_norm, v_norm = normalised_fibre_state(params, length_m, velocity_m_s)
     f0_along = params.max_isometric_force_N * np.cos(params.pennation_rad)
-    fl, _ = active_force_length(l_norm)
-    fv, _ = force_velocity(v_norm)
-    fpe, _ = passive_force_length(l_norm)
-    return f0_along * fl * fv, f0_along * fpe
-
-
-def _force_parts_fast(params, length_m, velocity_m_s):
-    """:func:`force_parts` of finite float arrays of one shape (..., nb), in about 30 array operations
-    instead of a few hundred: the per-bundle constants computed once, no slopes, and the curves written
-    so that each gives the same values as its function (the tests compare them) without branches:
-
-    * fL: exp(−min(x², 100)/γ) is the clipped Gaussian;
-    * fV on [Ṽ_toe, ∞): the concentric hyperbola of min(Ṽ, 0) times the eccentric one of max(Ṽ, 0),
-      each exactly 1 on the other side of 0 (the toe, below Ṽ_toe, is rare and taken apart);
-    * fPE: its exponential on [0, L̃_lin − 1], the tangent beyond only when some bundle is there.
-    """
-    fibre_scale, velocity_scale, f0_along = params._scales
-    x = (length_m - params.tendon_slack_length_m) / fibre_scale
-    x -= 1.0
-    v = velocity_m_s / velocity_scale
-    x2 = x * x
-    np.minimum(x2, _ACTIVE_CLIP * _ACTIVE_CLIP, out=x2)
-    x2 /= -ACTIVE_WIDTH
-    fl = np.exp(x2, out=x2)
-    vn = np.minimum(v, 0.0)
-    if vn.min() < FV_TOE_FROM:
-        return _force_parts_with_toe(params, length_m, velocity_m_s)
-    fv = (1.0 + vn) / (1.0 - vn / FV_CONCENTRIC_CURVATURE)
-    w = np.maximum(v, 0.0, out=v)
-    w += _FV_ECC_C
-    np.divide(_FV_ECC_C, w, out=w)
-    np.subtract(1.0, w, out=w)
-    w *= FV_ECCENTRIC_PLATEAU - 1.0
-    w += 1.0
-    fv *= w
-    sx = np.maximum(x, 0.0)
-    if x.max() > _PE_X_LIN:
-        return _force_parts_with_toe(params, length_m, velocity_m_s)
-    sx *= _PE_S
-    e = np.expm1(sx)
-    e -= sx
-    e /= _PE_DEN
-    fl *= f0_along
-    fl *= fv
-    e *= f0_along
-    return fl, e
-
-
-def _force_parts_with_toe(params, length_m, velocity_m_s):
-    """:func:`force_parts` through the curve functions (the rare frames with a bundle on the force-velocity
-    toe or on the passive curve's linear part)."""
-    l_norm, v_norm = normalised_fibre_state(params, length_m, velocity_m_s)
-    f0_along = params._scales[2]
     fl, _ = active_force_length(l_norm)
     fv, _ = force_velocity(v_norm)
     fpe, _ = passive_force_length(l_norm)

@@ -25,7 +25,7 @@ from . import _build_native
 from .wrapping import SURFACE_TOL, EllipsoidState, WrapResult, _per_row, _rows, _sides
 
 __all__ = [
-    "library", "wrap_sphere", "wrap_cylinder", "wrap_ellipsoid",
+    "library", "wrap_sphere", "wrap_cylinder", "wrap_ellipsoid", "HillKernel",
     "PressureMesh", "PressureMatch", "PressureMatcher", "pressure_evaluate", "pressure_match", "pressure_summary",
 ]  # fmt: skip
 
@@ -41,6 +41,7 @@ _SIGNATURES = {
     "sh_wrap_cylinder": ((_I, _P, _P, _P, _P, _P, _D, _P, _P, _P, _P, _P, _P), None),
     "sh_wrap_ellipsoid": ((_I, _P, _P, _P, _D, _D, _I, _I, _P, _P, _P, _P, _P, _P, _P, _P), _I),
     "sh_paths": ((_P, _P, _P), _I),
+    "sh_hill_force_parts": ((_I, _I, _P, _P, _P, _P, _P, _P, _P, _P, _P), _I),
     "sh_pressure_balls": ((_I, _P, _P), None),
     "sh_pressure_evaluate": ((_I, _P, _P, _P, _P, _D, _D, _I, _D, _D, _P, _P, _P, _P), _I),
     "sh_pressure_match": ((_I, _P, _P, _P, _P, _D, _D, _I, _D, _D, _D, _P, _D, _I, _P, _P, _P, _P), _I),
@@ -239,6 +240,30 @@ PRESSURE_CONVERGED, PRESSURE_STRAIN, PRESSURE_STALLED = 0, 1, 2
 """Outcomes of :func:`pressure_match` (SH_PRESSURE_*): matched; the force needs more than 90 % strain; Newton stalled."""
 
 PRESSURE_BLOCK = 8  # SH_PRESSURE_BLOCK: nodes per pruning ball
+
+class HillKernel:
+    """:func:`shoulder.hill.force_parts` of one set of Hill parameters, compiled (``sh_hill_force_parts``).
+
+    ``constants`` are the curves' constants in the order of the header's ``SH_HILL_*``.
+    """
+
+    def __init__(self, fibre_scale, velocity_scale, f0_along, slack, constants):
+        self._arrays = [np.ascontiguousarray(a, float) for a in (fibre_scale, velocity_scale, f0_along, slack, constants)]
+        self.nb = self._arrays[0].size
+        self._pointers = tuple(a.ctypes.data for a in self._arrays)
+        self._function = library().sh_hill_force_parts
+
+    def __reduce__(self):  # (pickled as its arrays: the pointers are this process's)
+        return (HillKernel, tuple(self._arrays))
+
+    def __call__(self, length_m: np.ndarray, velocity_m_s: np.ndarray):
+        """(active, passive) of float arrays (..., nb), or None when an entry is not finite."""
+        L = np.ascontiguousarray(length_m, float)
+        V = np.ascontiguousarray(velocity_m_s, float)
+        active, passive = np.empty_like(L), np.empty_like(L)
+        bad = self._function(L.size // self.nb, self.nb, *self._pointers, L.ctypes.data, V.ctypes.data, active.ctypes.data, passive.ctypes.data)
+        return None if bad else (active, passive)
+
 
 class PressureMesh:
     """A cap mesh's nodes as the pressure kernels take them: constant, one per mesh (safe to share between threads).

@@ -347,15 +347,22 @@ def test_force_parts_finite_non_negative_and_linear_in_activation(a, f0, l0, ls,
         assert np.isfinite(d[0])
 
 
-# --- the fast path of force_parts (finite float arrays) ----------------------------------------------
+# --- the compiled force_parts (finite float arrays) ------------------------------------------------
+
+
+def _agree(compiled, reference, f0):
+    """The kernel does the numpy code's operations in its order; only libm's exp and expm1 may differ from
+    numpy's by an ulp, which the passive curve's e^x − 1 − x cancellation can raise to 1e-13 relative."""
+    np.testing.assert_allclose(compiled[0], reference[0], rtol=2e-15, atol=0)
+    np.testing.assert_allclose(compiled[1], reference[1], rtol=2e-15, atol=1e-15 * np.max(f0))
 
 
 @pytest.mark.parametrize("shape", [(3,), (4, 3), (2, 5, 3)])
-def test_fast_force_parts_equal_the_curve_functions_bit_for_bit(shape):
-    """Float arrays take force_parts' fast path (fewer operations, no slopes); lists take the validating one
-    through the curve functions. Both must give the same numbers on every branch of every curve: lengths
-    below slack, below and above optimal, on the passive curve's linear part (L̃ > 2), and velocities on
-    the toe, the concentric and the eccentric hyperbolas."""
+def test_compiled_force_parts_equal_the_curve_functions(shape):
+    """Float arrays go to the compiled kernel (shoulder/csrc/hill.c); lists take the validating path through
+    the curve functions. Both must give the same numbers on every branch of every curve: lengths below
+    slack, below and above optimal, on the passive curve's linear part (L̃ > 2), and velocities on the toe,
+    the concentric and the eccentric hyperbolas."""
     p = params_example()
     rng = np.random.default_rng(3)
     scale = p.optimal_fibre_length_m * np.cos(p.pennation_rad)
@@ -364,35 +371,37 @@ def test_fast_force_parts_equal_the_curve_functions_bit_for_bit(shape):
         v_norm = spread * rng.standard_normal(shape)
         L = p.tendon_slack_length_m + scale * l_norm
         V = p.max_contraction_velocity_L0_per_s * scale * v_norm
-        fast = force_parts(p, L, V)
-        slow = force_parts(p, L.tolist(), V.tolist())
-        for f, s in zip(fast, slow):
-            assert f.shape == shape
-            np.testing.assert_array_equal(f, s)
-    # Every branch at once: the fast path's own (L̃ − 1 < −10 clipped, the concentric and eccentric hyperbolas
-    # up to Ṽ_toe and L̃_lin), then with a bundle on the toe or on the passive curve's linear part, which the
-    # fast path hands to the curve functions.
-    n = 7
+        compiled = force_parts(p, L, V)
+        assert all(f.shape == shape for f in compiled)
+        _agree(compiled, force_parts(p, L.tolist(), V.tolist()), p.max_isometric_force_N)
+    # Every branch, and the points where they meet: L̃ − 1 < −10 (clipped), L̃ = 1, L̃_lin = 2 and beyond;
+    # Ṽ on the toe and at its two ends, Ṽ = 0 (fV exactly 1) and a fast lengthening.
+    n = 9
     p1 = params_example(max_isometric_force_N=[400.0] * n, optimal_fibre_length_m=[0.1] * n,
                         tendon_slack_length_m=[0.05] * n, pennation_rad=[0.2] * n)
     s1 = 0.1 * math.cos(0.2)
-    fast_lv = (np.array([-12.0, -3.0, 0.5, 1.0, 1.3, 1.9, 1.999]), np.array([hill.FV_TOE_FROM + 1e-9, -0.9, -0.5, 0.0, 0.0, 0.4, 50.0]))
-    handed = ((np.array([0.5, 1.0, 1.3, 2.0, 2.5, 1.0, 1.0]), fast_lv[1]), (fast_lv[0], np.array([-2.0, -1.0, -0.99, 0.0, 0.1, 0.2, 0.3])))
-    calls = []
-    original = hill._force_parts_with_toe
-    hill._force_parts_with_toe = lambda *args: calls.append(1) or original(*args)
-    try:
-        for expect_handed, (l_norm, v_norm) in ((False, fast_lv), *((True, lv) for lv in handed)):
-            calls.clear()
-            L, V = 0.05 + s1 * l_norm, 10.0 * s1 * v_norm
-            for f, s_ in zip(force_parts(p1, L, V), force_parts(p1, L.tolist(), V.tolist())):
-                np.testing.assert_array_equal(f, s_)
-            assert bool(calls) == expect_handed
-    finally:
-        hill._force_parts_with_toe = original
+    l_norm = np.array([-12.0, -3.0, 0.5, 1.0, 1.3, 1.999, 2.0, 2.5, 1.0])
+    for v_norm in (np.array([hill.FV_TOE_FROM, -0.9, -0.5, 0.0, 0.0, 0.4, 50.0, 0.0, 1e-12]),
+                   np.array([-2.0, hill._FV_TOE_ZERO, -1.0, -0.99, hill.FV_TOE_FROM - 1e-9, 0.0, 0.1, 0.2, 0.3])):
+        L, V = 0.05 + s1 * l_norm, 10.0 * s1 * v_norm
+        active, passive = force_parts(p1, L, V)
+        _agree((active, passive), force_parts(p1, L.tolist(), V.tolist()), p1.max_isometric_force_N)
+    assert active[1] == 0.0 and passive[:4].tolist() == [0.0] * 4  # on the toe's zero; no passive force up to L̃ = 1
 
 
-def test_fast_force_parts_still_reject_non_finite_arrays():
+def test_compiled_force_parts_survive_pickling():
+    """A pickled model's Hill parameters rebuild their kernel (a sweep may send models to other processes)."""
+    import pickle
+
+    p = params_example()
+    L, V = p.tendon_slack_length_m + 0.9 * p.optimal_fibre_length_m, np.full(3, 0.01)
+    before = force_parts(p, L, V)
+    again = pickle.loads(pickle.dumps(p))
+    for a, b in zip(force_parts(again, L, V), before):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_compiled_force_parts_still_reject_non_finite_arrays():
     p = params_example()
     for bad in (np.nan, np.inf, -np.inf):
         L = np.full(3, 0.15)
@@ -404,7 +413,6 @@ def test_fast_force_parts_still_reject_non_finite_arrays():
 
 
 def test_eccentric_branch_is_exactly_one_at_rest_and_the_plateau_at_infinity():
-    """fV = 1 + (F_len − 1)(1 − c/w) is exactly 1 at Ṽ = 0 (the fast path multiplies the two branches, each 1
-    on the other side) and exactly F_len at Ṽ = ∞."""
+    """fV = 1 + (F_len − 1)(1 − c/w) is exactly 1 at Ṽ = 0 and exactly F_len at Ṽ = ∞."""
     f, _ = force_velocity(np.array([0.0, np.inf]))
     assert f[0] == 1.0 and f[1] == hill.FV_ECCENTRIC_PLATEAU

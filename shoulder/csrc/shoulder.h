@@ -1,7 +1,7 @@
-/* Compiled kernels of shoulder: muscle-path wrapping and path assembly, cartilage pressure.
+/* Compiled kernels of shoulder: muscle-path wrapping and path assembly, Hill forces, cartilage pressure.
  *
  * These are C ports of the numpy reference implementations in shoulder/wrapping.py,
- * shoulder/muscles.py and shoulder/pressure.py, with the same algorithms, conventions
+ * shoulder/muscles.py, shoulder/hill.py and shoulder/pressure.py, with the same algorithms, conventions
  * and results (to rounding for the closed forms, to the Newton tolerance for the
  * ellipsoid, to rounding for the pressure and its force match). The
  * Python side (shoulder/native.py) builds this library, loads it with ctypes and
@@ -92,6 +92,23 @@ typedef struct {
  * Returns the number of ellipsoid rows that did not converge, or -1 if n_bodies
  * exceeds SH_MAX_BODIES. */
 int64_t sh_paths(const sh_path_model *m, const double *body_H, sh_path_out *out);
+
+/* ---------------------------------------------------------------- Hill forces
+ * shoulder.hill.force_parts of n frames of nb bundles (lengths and their rates (n, nb)): the
+ * active and passive coefficients (n, nb), F(a) = a·active + passive. Per bundle: L0 cos α0,
+ * v_max L0 cos α0, F0 cos α0 and the tendon slack length (nb); c holds the curves' constants
+ * in the order below (shoulder/hill.py defines them). Returns 0, or 1 + the index of the first
+ * non-finite length or rate (the outputs are then incomplete). */
+
+enum {
+    SH_HILL_ACTIVE_WIDTH, SH_HILL_ACTIVE_CLIP, SH_HILL_FV_CURVATURE, SH_HILL_FV_PLATEAU, SH_HILL_FV_TOE_FROM,
+    SH_HILL_FV_TOE_ZERO, SH_HILL_FV_TOE_GAIN, SH_HILL_FV_ECC_C, SH_HILL_PE_S, SH_HILL_PE_DEN, SH_HILL_PE_X_LIN,
+    SH_HILL_N_CONSTANTS
+};
+
+int64_t sh_hill_force_parts(int64_t n, int64_t nb, const double *fibre_scale, const double *velocity_scale,
+                            const double *f0_along, const double *slack, const double *c, const double *length,
+                            const double *velocity, double *active, double *passive);
 
 /* ---------------------------------------------------------------- cartilage pressure
  * The elastic foundation of shoulder.pressure on a cap mesh of m nodes: points and
