@@ -233,7 +233,8 @@ def main() -> int:
         (f"ideal GH, per frame ({w})", results["ideal_per_frame_s"]["median"], 0.3e-3, "s"),
         (f"clearance GH, per frame ({w})", results["clearance_per_frame_s"]["median"], 0.6e-3, "s"),
         ("stability+pressure / solve", results["stability_pressure_fraction"], 0.20, ""),
-        ("peak memory, with a worker (MB)", results["peak_rss_MB"] + results["peak_rss_child_MB"], 300, ""),
+        # (an upper bound: a forked child's resident pages include those it shares with this process)
+        ("peak memory + largest child (MB)", results["peak_rss_MB"] + results["peak_rss_child_MB"], 300, ""),
     ]
     print(f"{'what':<34} {'median':>12} {'target':>10} {'ratio':>7}")
     for what, value, target, unit in targets:

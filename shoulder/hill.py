@@ -327,6 +327,10 @@ class HillParameters:
         """nb, the number of bundles."""
         return self.max_isometric_force_N.size
 
+    def __getstate__(self):
+        # Not the compiled kernel: its pointers are this process's (it is made again on first use).
+        return {k: v for k, v in self.__dict__.items() if k != "_kernel"}
+
     @cached_property
     def _kernel(self):
         """The compiled :func:`force_parts` of these parameters (``shoulder.native.HillKernel``), made once."""

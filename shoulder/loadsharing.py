@@ -14,9 +14,9 @@ rows: the force f on the humerus, in the humerus's axes.
 * ``GH.CLEARANCE``: f = f_Hertz(d), the contact law of :mod:`shoulder.contact`,
   linearised about the current head displacement d_k, f ≈ f_k + K_c Δd, with Δd a
   variable of the QP. The geometry (paths, R, τ_ID) is re-evaluated at d_k;
-  iterations go on until |Δd| and the equilibrium residual are below tolerance. The
-  first frame starts from the ideal solution mapped through the inverse Hertz law;
-  the others, by default, from the previous frames' head positions extrapolated
+  iterations go on until |Δd| and the equilibrium residual are below tolerance. A
+  segment's first frame starts from the ideal solution mapped through the inverse Hertz
+  law; the others, by default, from the segment's previous head positions extrapolated
   (``Options.hertz_start``). A secant model of the geometry's answer to d joins K_c,
   and a frame's later QPs keep its first A (chord steps); docs/loadsharing.md.
 
@@ -40,6 +40,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import gc
+import operator
 import os
 import sys
 from dataclasses import dataclass, field
@@ -82,10 +83,10 @@ class Weighting(enum.Enum):
 
 
 class HertzStart(enum.Enum):
-    """Where the Hertz iteration of a frame starts (the first frame always starts from the ideal solution)."""
+    """Where the Hertz iteration of a frame starts (a segment's first frame always starts from the ideal solution)."""
 
     EXTRAPOLATED = "extrapolated"
-    """From the head positions of the two previous frames, extrapolated linearly (the previous one's on the second frame)."""
+    """From the segment's last converged head positions (up to four), extrapolated by the polynomial through them."""
     PREVIOUS = "previous"
     """From the previous frame's converged head position."""
     IDEAL = "ideal"
@@ -125,7 +126,7 @@ class Options:
     """Processes that solve the motion's segments (:func:`segments`) at once: None for every core this
     process may use (``os.sched_getaffinity``), 1 to stay in this process. Workers are forked, so only on
     Linux and never from a daemon process (a Dask worker); elsewhere the segments are solved one after the
-    other. The results do not depend on it (docs/loadsharing.md, "Segments")."""
+    other. The results do not depend on it (docs/loadsharing.md, "Segments and workers")."""
 
 
 @dataclass(frozen=True)
@@ -476,7 +477,6 @@ class StaticOptimisation:
         ``x`` is written into ``out`` when given.
         """
         H, g, lo, hi = self._H, self._g, self._lo, self._hi
-        self._A_solved, self._b_solved = A, b
         if self.n_cone:
             self._C[:, self.lay.gh], self._l_in = cone
         qp = self.qp
@@ -500,11 +500,6 @@ class StaticOptimisation:
         qp.solve()
         if first:
             qp.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-        return self._result(out)
-
-    def _result(self, out):
-        """(x, ProxSuite info) of the solve just done, ``x`` written into ``out`` when given."""
-        qp, A, b = self.qp, self._A_solved, self._b_solved
         # Bounds hold to the solver's tolerance (about 1e-10). The activations are not clipped onto
         # [0, 1]: clipping a saturated strong muscle would break the equilibrium by up to 1e-5 N·m.
         if out is None:
@@ -512,7 +507,7 @@ class StaticOptimisation:
         else:
             out[:] = qp.results.x
             x = out
-        self.last = (self._H, self._g, A.copy() if A is self._A else A, b.copy() if b is self._b else b, self._lo, self._hi)
+        self.last = (H, g, A.copy() if A is self._A else A, b.copy() if b is self._b else b, lo, hi)
         return x, qp.results.info
 
     def solve_chord(self, x_ref):
@@ -798,16 +793,19 @@ def solve(model: Model, motion: Motion, gh: GH = GH.IDEAL, options: Options | No
     if model.muscle_set is None:
         raise ShoulderError("load sharing needs muscles: load the model with muscles='quental' or 'delft'")
     study = _Study(model, motion, gh, options)
-    parts = segments(motion.n_frames)
-    workers = _worker_count(options, len(parts))
+    planned = segments(motion.n_frames)
+    workers = _worker_count(options, len(planned))
+    if not planned:
+        return study.results()
     # Contiguous groups: this process solves the first, so its failure is the earliest frame's.
-    groups = [g for g in np.array_split(np.arange(len(parts)), workers) if g.size]
+    groups = [[planned[i] for i in g] for g in np.array_split(np.arange(len(planned)), workers) if g.size]
     bar = _progress_bar(motion.n_frames, f"{gh.value} GH") if options.progress else None
     children = []
     try:
-        children = [_Worker(study, [parts[i] for i in group]) for group in groups[1:]]
+        for group in groups[1:]:  # (one at a time: a failed start still stops those started)
+            children.append(_Worker(study, group))
         progress = None if bar is None else _Progress(bar, children)
-        study.run([parts[i] for i in groups[0]], progress)
+        study.run(groups[0], progress)
         for child in children:
             child.collect(study, progress)
     finally:
@@ -839,9 +837,14 @@ def _worker_count(options: Options, n_segments: int) -> int:
     import multiprocessing
 
     if options.workers is not None:
-        if not isinstance(options.workers, int) or options.workers < 1:
+        try:
+            wanted = operator.index(options.workers) if not isinstance(options.workers, bool) else 0
+        except TypeError:
+            wanted = 0
+        if wanted < 1:
             raise ValueError(f"Options.workers={options.workers!r}: use a whole number ≥ 1, or None for every core")
-        wanted = options.workers
+    elif multiprocessing.parent_process() is not None:
+        wanted = 1  # already a worker of some pool: its siblings have the other cores
     else:
         wanted = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     if not sys.platform.startswith("linux") or multiprocessing.current_process().daemon:
@@ -852,14 +855,14 @@ def _worker_count(options: Options, n_segments: int) -> int:
 class _Worker:
     """A forked process that solves some segments of a study and sends back their per-frame arrays."""
 
-    def __init__(self, study: "_Study", parts: list[range]):
+    def __init__(self, study: "_Study", assigned: list[range]):
         import multiprocessing
 
         ctx = multiprocessing.get_context("fork")
-        self.frames = [k for part in parts for k in part]
+        self.frames = [k for segment in assigned for k in segment]
         self.done = ctx.RawValue("l", 0)  # frames solved so far, for the progress bar
         self._conn, child_end = ctx.Pipe(duplex=False)
-        self._process = ctx.Process(target=_work, args=(study, parts, child_end, self.done), daemon=True)
+        self._process = ctx.Process(target=_work, args=(study, assigned, child_end, self.done), daemon=True)
         # The worker shares this process's pages until it writes them. Frozen, the objects made so far are
         # left out of the collector's passes, which would otherwise touch (and so copy) all of them.
         freeze = gc.get_freeze_count() == 0  # (not when the caller froze objects of its own)
@@ -898,12 +901,11 @@ class _Worker:
         self._conn.close()
 
 
-def _work(study: "_Study", parts, conn, done) -> None:
+def _work(study: "_Study", assigned, conn, done) -> None:
     """A worker's body: solve the segments, send ("ok", arrays) or ("error", the exception)."""
-    gc.disable()  # a short life: its few reference cycles go with it
     try:
-        study.run(parts, _Counter(done))
-        message = ("ok", study.take([k for part in parts for k in part]))
+        study.run(assigned, _Counter(done))
+        message = ("ok", study.take([k for segment in assigned for k in segment]))
     except BaseException as exc:  # sent to the parent, which raises it
         message = ("error", exc)
     try:
@@ -980,7 +982,7 @@ class _Study:
         self.history = []  # the segment's last converged head positions, oldest first
         # A secant (Broyden) model of how the equalities' GH rows answer a head displacement at fixed x (N/m),
         # beyond the Hertz law's K_c: the muscles' geometric stiffness, their Hill forces' change with length,
-        # τ's. Carried from frame to frame; it changes how fast the iteration converges, not where.
+        # τ's. Carried from frame to frame within a segment; it changes how fast the iteration converges, not where.
         self.secant = np.zeros((3, 3))
         self._buffers = None  # the ideal law's per-segment arrays
 
@@ -988,9 +990,11 @@ class _Study:
                   "iterations", "qp_iterations", "q", "ext", "jacobians", "placements", "joint_forces")
     """The arrays, indexed by frame first, that a segment fills (with ``statuses``)."""
 
-    def run(self, parts, bar=None) -> None:
-        """Solve these segments, each from a fresh start: no warm start, head positions or secant model carried in."""
-        for frames in parts:
+    def run(self, assigned, bar=None) -> None:
+        """Solve these segments, each from a fresh start: no warm start (of the QPs or of the ellipsoid wraps),
+        head positions or secant model carried in from the segment before."""
+        for frames in assigned:
+            self.data = self.model.create_data()
             for qp in (self.solver, self.hertz):
                 if qp is not None:
                     qp.restart()

@@ -1,11 +1,12 @@
-"""The compiled kernels: muscle-path wrapping and assembly, and cartilage pressure, in C.
+"""The compiled kernels: muscle-path wrapping and assembly, Hill forces and cartilage pressure, in C.
 
 :mod:`shoulder.wrapping` holds the numpy reference of each wrap, written to be read;
 this module runs the same algorithms compiled (``shoulder/csrc``), for the hot path of
 :mod:`shoulder.muscles`. The tests run every wrap case against both and require them
 to agree: to rounding for the closed forms, to the Newton tolerance for the ellipsoid.
-Likewise the elastic foundation of :mod:`shoulder.pressure` and its force match
-(``pressure.c``): the numpy reference is ``shoulder.pressure._evaluate`` / ``_newton``.
+Likewise the Hill forces of :func:`shoulder.hill.force_parts` (``hill.c``: the reference is the
+curve functions of :mod:`shoulder.hill`), and the elastic foundation of :mod:`shoulder.pressure`
+and its force match (``pressure.c``: the reference is ``shoulder.pressure._evaluate`` / ``_newton``).
 
 The library is built once per version of the sources: by the wheel build, or, in a
 source checkout, on first use (about a second, with the system's C compiler), into
@@ -231,15 +232,8 @@ class PathWorkspace:
         return self.kernel.function(*self._args)
 
 
-# ----------------------------------------------------------------------------- cartilage pressure
+# ----------------------------------------------------------------------------- Hill forces
 
-LAWS = {"linear": 0, "neo-Hookean": 1, "exponential": 2}
-"""Kernel codes of the layer laws (SH_LAW_*), by the value of :class:`shoulder.pressure.LayerLaw`."""
-
-PRESSURE_CONVERGED, PRESSURE_STRAIN, PRESSURE_STALLED = 0, 1, 2
-"""Outcomes of :func:`pressure_match` (SH_PRESSURE_*): matched; the force needs more than 90 % strain; Newton stalled."""
-
-PRESSURE_BLOCK = 8  # SH_PRESSURE_BLOCK: nodes per pruning ball
 
 class HillKernel:
     """:func:`shoulder.hill.force_parts` of one set of Hill parameters, compiled (``sh_hill_force_parts``).
@@ -253,17 +247,26 @@ class HillKernel:
         self._pointers = tuple(a.ctypes.data for a in self._arrays)
         self._function = library().sh_hill_force_parts
 
-    def __reduce__(self):  # (pickled as its arrays: the pointers are this process's)
-        return (HillKernel, tuple(self._arrays))
-
     def __call__(self, length_m: np.ndarray, velocity_m_s: np.ndarray):
-        """(active, passive) of float arrays (..., nb), or None when an entry is not finite."""
+        """(active, passive) of float arrays (..., nb) of one shape, or None when an entry is not finite."""
         L = np.ascontiguousarray(length_m, float)
         V = np.ascontiguousarray(velocity_m_s, float)
+        if L.shape != V.shape or L.shape[-1:] != (self.nb,):
+            raise ValueError(f"lengths {L.shape} and velocities {V.shape}: need one shape (..., {self.nb})")
         active, passive = np.empty_like(L), np.empty_like(L)
         bad = self._function(L.size // self.nb, self.nb, *self._pointers, L.ctypes.data, V.ctypes.data, active.ctypes.data, passive.ctypes.data)
         return None if bad else (active, passive)
 
+
+# ----------------------------------------------------------------------------- cartilage pressure
+
+LAWS = {"linear": 0, "neo-Hookean": 1, "exponential": 2}
+"""Kernel codes of the layer laws (SH_LAW_*), by the value of :class:`shoulder.pressure.LayerLaw`."""
+
+PRESSURE_CONVERGED, PRESSURE_STRAIN, PRESSURE_STALLED = 0, 1, 2
+"""Outcomes of :func:`pressure_match` (SH_PRESSURE_*): matched; the force needs more than 90 % strain; Newton stalled."""
+
+PRESSURE_BLOCK = 8  # SH_PRESSURE_BLOCK: nodes per pruning ball
 
 class PressureMesh:
     """A cap mesh's nodes as the pressure kernels take them: constant, one per mesh (safe to share between threads).

@@ -353,8 +353,13 @@ def short_segments(monkeypatch):
 
 @pytest.mark.parametrize("law", [GH.IDEAL, GH.CLEARANCE])
 def test_results_do_not_depend_on_the_number_of_workers(model, motion, law, short_segments):
-    """Each segment starts afresh, so forked workers (2, or 3 for 4 segments: uneven shares) solve exactly what
-    one process solves, to ProxSuite's rounding (its last digits vary with the process's memory layout)."""
+    """Each segment starts afresh (its QPs and the ellipsoid wraps' warm start), so forked workers (2, or 3 for 4
+    segments: uneven shares) solve what one process solves, but for the rounding by which ProxSuite's results
+    vary with the memory layout of a process (about 1e-16 in the activations), which the Hertz iteration can
+    carry to about 1e-12. (A warm start of the wraps carried from segment to segment gave 1.5e-11 in the
+    activations and 3e-9 N in the forces: these tolerances catch it.)"""
+    import multiprocessing
+
     one = solve(model, motion, law, Options(workers=1))
     for workers in (2, 3):
         many = solve(model, motion, law, Options(workers=workers))
@@ -362,7 +367,9 @@ def test_results_do_not_depend_on_the_number_of_workers(model, motion, law, shor
         np.testing.assert_array_equal(many.qp_iterations, one.qp_iterations)
         assert many.status == one.status
         for name in _COMPARED:
-            np.testing.assert_allclose(getattr(many, name), getattr(one, name), rtol=1e-8, atol=1e-8, err_msg=f"{name}, {workers} workers")
+            tol = 1e-12 if law is GH.IDEAL else 1e-11
+            np.testing.assert_allclose(getattr(many, name), getattr(one, name), rtol=tol, atol=tol, err_msg=f"{name}, {workers} workers")
+    assert not multiprocessing.active_children()
 
 
 def test_segments_restart_but_converge_to_the_same_state(model, motion, ideal, clearance, short_segments):
@@ -400,6 +407,9 @@ def test_a_workers_failure_names_its_frame(model, motion, short_segments):
         messages.append(str(err.value))
     assert messages[0].startswith(f"frame 27 (t = {motion.t[27]:.4g} s), ideal:")
     assert messages[1] == messages[0]
+    import multiprocessing
+
+    assert not multiprocessing.active_children()  # the worker that raised is gone
 
 
 def test_a_worker_that_dies_is_an_error_not_a_hang(model, motion, short_segments, monkeypatch):
@@ -411,6 +421,9 @@ def test_a_worker_that_dies_is_an_error_not_a_hang(model, motion, short_segments
     monkeypatch.setattr(loadsharing, "_work", lambda *args: os._exit(3))
     with pytest.raises(ShoulderError, match=r"worker for frames 16-30 died \(exit code 3\)"):
         solve(model, motion, GH.IDEAL, Options(workers=2))
+    import multiprocessing
+
+    assert not multiprocessing.active_children()
 
 
 def test_progress_bar_counts_every_workers_frames(model, motion, short_segments, monkeypatch):
@@ -434,9 +447,18 @@ def test_progress_bar_counts_every_workers_frames(model, motion, short_segments,
 
 
 def test_workers_must_be_a_positive_count(model, motion):
-    for bad in (0, -1, 1.5):
+    for bad in (0, -1, 1.5, True, "2"):
         with pytest.raises(ValueError, match="Options.workers"):
             solve(model, motion, GH.IDEAL, Options(workers=bad))
+    assert solve(model, motion, GH.IDEAL, Options(workers=np.int64(2))).residual.max() <= 1e-6
+
+
+def test_a_motion_without_frames_gives_empty_results(model, motion):
+    import dataclasses
+
+    empty = dataclasses.replace(motion, t=motion.t[:0], q=motion.q[:0], v=motion.v[:0], a=motion.a[:0])
+    res = solve(model, empty, GH.CLEARANCE)
+    assert res.activations.shape == (0, len(model.bundles)) and res.translation_mm.empty
 
 
 def test_joint_reactions_function_agrees_with_the_study(model, motion, clearance):
