@@ -956,7 +956,7 @@ class _Study:
 
     def __init__(self, model: Model, motion: Motion, gh: GH, options: Options):
         self.model, self.motion, self.gh, self.options = model, motion, gh, options
-        self.data = model.create_data()
+        self.data = None  # each segment's own workspace (:meth:`run`)
         self.setup = setup = _setup(model)
         loads = tuple(options.loads) + ((held_mass_force(model, options.hand_mass_kg),) if options.hand_mass_kg else ())
         self.loads = setup.loads(model, loads)

@@ -93,6 +93,8 @@ class LayerLaw(enum.Enum):
 
 
 _MAX_STRAIN = 0.9  # beyond this the hyperelastic curves are extrapolated far from their data
+_TOLERANCE = 1e-5  # contact_pressure's relative force tolerance (the per-frame tables use it too)
+_MAX_ITERATIONS = 60  # and its Newton iterations
 
 
 @dataclass(frozen=True)
@@ -409,8 +411,8 @@ def contact_pressure(
     head_radius_m: float,
     displacement_m=None,
     force_N=None,
-    tolerance: float = 1e-5,
-    max_iterations: int = 60,
+    tolerance: float = _TOLERANCE,
+    max_iterations: int = _MAX_ITERATIONS,
 ) -> Pressure:
     """Pressure on the glenoid for a head position, or for the contact force it must carry.
 
@@ -440,8 +442,8 @@ def _reference_contact_pressure(
     head_radius_m: float,
     displacement_m=None,
     force_N=None,
-    tolerance: float = 1e-5,
-    max_iterations: int = 60,
+    tolerance: float = _TOLERANCE,
+    max_iterations: int = _MAX_ITERATIONS,
 ) -> Pressure:
     """:func:`contact_pressure` by the numpy reference (``_evaluate``, ``_newton``, ``_record``): slow, written to be read.
 
@@ -586,7 +588,7 @@ def _pressure_rows(geometry, forces, layers, mesh, *, label=None, off_cap=OffCap
         regular[:] = False
     slot = (np.cumsum(regular) - 1).tolist()
     if regular.any():
-        matcher = _matcher(mesh, layers, head_radius_m, 1e-5, 60)  # contact_pressure's tolerance and max_iterations
+        matcher = _matcher(mesh, layers, head_radius_m, _TOLERANCE, _MAX_ITERATIONS)
         F_regular = forces[regular]
         on_geometry_cap = stability(geometry.cap, F_regular)
         on_mesh_cap = on_geometry_cap if mesh.cap == geometry.cap else stability(mesh.cap, F_regular)
@@ -600,7 +602,7 @@ def _pressure_rows(geometry, forces, layers, mesh, *, label=None, off_cap=OffCap
             ratio = ratios[j]
             if inside[j]:
                 try:
-                    res = _match_compiled(mesh, layers, head_radius_m, F, 1e-5, 60, matcher)
+                    res = _match_compiled(mesh, layers, head_radius_m, F, _TOLERANCE, _MAX_ITERATIONS, matcher)
                 except GeometryError as err:
                     failure = str(err)
             else:

@@ -109,6 +109,17 @@ static circle_wrap wrap_circle(const double *p, const double *s, double r, const
     return w;
 }
 
+/* A segment that does not wrap: its straight length, and both tangent points at the point of P -> S
+ * nearest the obstacle's centre (its axis, for dims = 2), as the reference reports them. */
+static void straight_row(const double *p, const double *s, int dims, double *length, double *t1, double *t2, double *arc)
+{
+    double d[3] = {s[0] - p[0], s[1] - p[1], s[2] - p[2]};
+    *length = norm3(d);
+    *arc = 0.0;
+    nearest_on_segment(p, s, p, s, dims, t1);
+    memcpy(t2, t1, 3 * sizeof(double));
+}
+
 /* ---------------------------------------------------------------- sphere */
 
 /* e1 = p̂ and e2 in the plane (0, p, s) toward s; where p, s and the origin are collinear the plane
@@ -164,11 +175,7 @@ static void sphere_row(const double *p, const double *s, double r, int64_t side_
             t2[i] = w.t2[0] * e1[i] + w.t2[1] * e2[i];
         }
     } else {
-        double d[3] = {s[0] - p[0], s[1] - p[1], s[2] - p[2]};
-        *length = norm3(d);
-        *arc = 0.0;
-        nearest_on_segment(p, s, p, s, 3, t1);
-        memcpy(t2, t1, 3 * sizeof(double));
+        straight_row(p, s, 3, length, t1, t2, arc);
     }
 }
 
@@ -202,11 +209,7 @@ static void cylinder_row(const double *p, const double *s, double r, int64_t sid
         t1[0] = w.t1[0], t1[1] = w.t1[1], t1[2] = z1;
         t2[0] = w.t2[0], t2[1] = w.t2[1], t2[2] = z2;
     } else {
-        double d[3] = {s[0] - p[0], s[1] - p[1], s[2] - p[2]};
-        *length = norm3(d);
-        *arc = 0.0;
-        nearest_on_segment(p, s, p, s, 2, t1);
-        memcpy(t2, t1, 3 * sizeof(double));
+        straight_row(p, s, 2, length, t1, t2, arc);
     }
 }
 
