@@ -1,4 +1,4 @@
-"""Hatchling build hook: compile shoulder's C kernels into the wheel (see shoulder/_build_native.py)."""
+"""Hatchling build hook: compile shoulder's C kernels into the wheel (see shoulder/kernels/build.py)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ ROOT = Path(__file__).resolve().parent
 
 
 def _builder():
-    spec = importlib.util.spec_from_file_location("_build_native", ROOT / "shoulder" / "_build_native.py")
+    spec = importlib.util.spec_from_file_location("_build_native", ROOT / "shoulder" / "kernels" / "build.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
@@ -24,11 +24,11 @@ class CustomBuildHook(BuildHookInterface):
             return
         native = _builder()
         if version == "editable":  # the source tree is the package: build the library into it
-            native.build(ROOT / "shoulder")
+            native.build(ROOT / "shoulder" / "kernels")
             return
         self._tmp = tempfile.TemporaryDirectory()
         lib = native.build(Path(self._tmp.name))
-        build_data["force_include"][str(lib)] = f"shoulder/{lib.name}"
+        build_data["force_include"][str(lib)] = f"shoulder/kernels/{lib.name}"
         build_data["pure_python"] = False
         build_data["infer_tag"] = True
 

@@ -18,7 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from shoulder import sweep
+from shoulder.studies import sweep
 
 SPEC = """
 [study]

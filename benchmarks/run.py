@@ -84,14 +84,16 @@ def bench_load_sharing(model, repeats: int = 5) -> dict:
     import functools
 
     import numpy as np
-    import shoulder
     from proxsuite import proxqp
+
+    import shoulder
     from shoulder import loadsharing as ls
+    from shoulder.loadsharing.parallel import worker_count
 
     motion = shoulder.abduction(model=model)
     n = motion.n_frames
     serial = ls.Options(workers=1)
-    out = {"workers": ls._worker_count(ls.Options(), len(ls.segments(n))), "segments": len(ls.segments(n))}
+    out = {"workers": worker_count(ls.Options(), len(ls.segments(n))), "segments": len(ls.segments(n))}
     for gh in (ls.GH.IDEAL, ls.GH.CLEARANCE):
         samples = {"": [], "_1_worker": []}
         for _ in range(repeats):  # alternated, so that both see the same spells of a noisy machine
@@ -139,19 +141,27 @@ def bench_load_sharing(model, repeats: int = 5) -> dict:
 
     import pinocchio as pin
 
+    from shoulder.loadsharing import ideal as ls_ideal
+    from shoulder.loadsharing import study as ls_study
+    from shoulder.loadsharing import terms as ls_terms
+
     wrapped = [
         (pin, "computeJointJacobians", "kinematics (Pinocchio)"),
         (pin, "forwardKinematics", "kinematics (Pinocchio)"),
         (pin, "rnea", "RNEA (Pinocchio)"),
-        (ls, "lengths_jacobian_and_lines", "paths and R"),
-        (ls, "force_parts", "Hill forces"),
-        (ls, "_constraint_rows", "constraint rows"),
+        # (each where load sharing looks it up)
+        (ls_terms, "lengths_jacobian_and_lines", "paths and R"),
+        (ls_ideal, "lengths_jacobian_and_lines", "paths and R"),
+        (ls_terms, "force_parts", "Hill forces"),
+        (ls_ideal, "force_parts", "Hill forces"),
+        (ls_study, "constraint_rows", "constraint rows"),
+        (ls_terms, "constraint_rows", "constraint rows"),
         (ls.StaticOptimisation, "assemble", "QP build"),
         (ls.StaticOptimisation, "set_muscles", "QP build"),
         (ls.StaticOptimisation, "set_gh_block", "QP build"),
         (ls.StaticOptimisation, "set_frame", "QP build"),
         (ls.StaticOptimisation, "matrices", "QP build"),
-        (ls, "_reactions", "joint reactions"),
+        (ls_study, "reactions", "joint reactions"),
     ]
     originals = []
     try:

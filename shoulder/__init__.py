@@ -7,74 +7,63 @@ glenohumeral joint with clearance (Quental et al. 2016).
 >>> import shoulder
 >>> model = shoulder.load_model()
 >>> motion = shoulder.abduction(start_deg=13, stop_deg=109, duration_s=3.0, rate_hz=100)
+
+``import shoulder`` loads nothing but this file: each name below is imported on first
+use (PEP 562), so ``shoulder.load_model()`` loads the model layer alone. The layers and
+what each may import are in ``docs/design.md``.
 """
 
-from . import errors
-from .kinematics import humerothoracic_angles_deg, isb_angles_deg
-from .model import Data, Model, Subject, load_model
-from .loadsharing import GH, Options, Results, ThoraxContact, Weighting, solve
-from .muscles import bundle_lengths, length_jacobian
-from . import studies  # noqa: E402  (after its dependencies)
-from . import fe_cases, glenoid, io, output, pressure, sweep  # noqa: E402
-from .io import read_motion, write_motion  # noqa: E402
-from .glenoid import ANATOMICAL_TSA, NATIVE, OSTEOARTHRITIC, GlenoidCap, JointGeometry, stability_test
-from .motion import ANGLE_NAMES, Motion, joint_angles, motion_from_angles, read_angles_csv, write_angles_csv
-from .rhythm import abduction, girdle_rhythm
-from .scapulothoracic import scapulothoracic_bias, scapulothoracic_jacobian, scapulothoracic_residual
+from __future__ import annotations
+
+import importlib
 
 __version__ = "0.1.0.dev0"
 
+# public name -> the module that defines it
+_NAMES = {
+    # model
+    "Model": "shoulder.model", "Data": "shoulder.model", "Subject": "shoulder.model", "load_model": "shoulder.model",
+    # kinematics
+    "ANGLE_NAMES": "shoulder.kinematics", "Motion": "shoulder.kinematics", "motion_from_angles": "shoulder.kinematics",
+    "joint_angles": "shoulder.kinematics", "abduction": "shoulder.kinematics", "girdle_rhythm": "shoulder.kinematics",
+    "isb_angles_deg": "shoulder.kinematics", "humerothoracic_angles_deg": "shoulder.kinematics",
+    "scapulothoracic_residual": "shoulder.kinematics", "scapulothoracic_jacobian": "shoulder.kinematics",
+    "scapulothoracic_bias": "shoulder.kinematics",
+    # muscles
+    "bundle_lengths": "shoulder.muscles", "length_jacobian": "shoulder.muscles",
+    "calibrate": "shoulder.muscles.calibration",
+    # joint
+    "GlenoidCap": "shoulder.joint", "JointGeometry": "shoulder.joint", "NATIVE": "shoulder.joint",
+    "OSTEOARTHRITIC": "shoulder.joint", "ANATOMICAL_TSA": "shoulder.joint", "HertzContact": "shoulder.joint",
+    # load sharing
+    "GH": "shoulder.loadsharing", "Options": "shoulder.loadsharing", "Results": "shoulder.loadsharing",
+    "ThoraxContact": "shoulder.loadsharing", "Weighting": "shoulder.loadsharing", "solve": "shoulder.loadsharing",
+    # analyses
+    "stability_test": "shoulder.analysis.stability",
+    # files
+    "read_motion": "shoulder.io", "write_motion": "shoulder.io", "read_angles_csv": "shoulder.io",
+    "write_angles_csv": "shoulder.io", "write_results": "shoulder.io",
+    # viewer (needs shoulder[viewer])
+    "view": "shoulder.viewer",
+}
+_SUBPACKAGES = (
+    "errors", "math", "kernels", "model", "kinematics", "muscles", "joint", "loadsharing", "analysis",
+    "io", "studies", "viewer", "cli",
+)  # fmt: skip
 
-def view(model, results, **options):
-    """Open the meshcat viewer of a motion's results (shoulder.viewer.view; needs shoulder[viewer]).
+__all__ = sorted([*_NAMES, *_SUBPACKAGES, "__version__"])
 
-    Imported lazily, so that ``import shoulder`` does not load meshcat.
-    """
-    from .viewer import view as _view
 
-    return _view(model, results, **options)
+def __getattr__(name: str):
+    if name in _NAMES:
+        value = getattr(importlib.import_module(_NAMES[name]), name)
+    elif name in _SUBPACKAGES:
+        value = importlib.import_module(f"shoulder.{name}")
+    else:
+        raise AttributeError(f"module 'shoulder' has no attribute {name!r}")
+    globals()[name] = value
+    return value
 
-__all__ = [
-    "ANATOMICAL_TSA",
-    "ANGLE_NAMES",
-    "GH",
-    "GlenoidCap",
-    "JointGeometry",
-    "NATIVE",
-    "OSTEOARTHRITIC",
-    "Data",
-    "Model",
-    "Motion",
-    "Options",
-    "Results",
-    "Subject",
-    "ThoraxContact",
-    "Weighting",
-    "abduction",
-    "bundle_lengths",
-    "errors",
-    "fe_cases",
-    "glenoid",
-    "io",
-    "humerothoracic_angles_deg",
-    "isb_angles_deg",
-    "joint_angles",
-    "length_jacobian",
-    "load_model",
-    "motion_from_angles",
-    "output",
-    "pressure",
-    "read_angles_csv",
-    "read_motion",
-    "girdle_rhythm",
-    "scapulothoracic_bias",
-    "scapulothoracic_jacobian",
-    "scapulothoracic_residual",
-    "solve",
-    "stability_test",
-    "sweep",
-    "view",
-    "studies",
-    "write_angles_csv",
-    "write_motion",
-]
+
+def __dir__():
+    return __all__

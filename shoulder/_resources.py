@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .errors import DataFileError
+from shoulder.errors import DataFileError
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
 

@@ -15,7 +15,7 @@ import sys
 import tomllib
 from pathlib import Path
 
-from .errors import ShoulderError
+from shoulder.errors import ShoulderError
 
 __all__ = ["main"]
 
@@ -63,7 +63,7 @@ def _cutoff(text):
 
 def _parser() -> _Parser:
     p = _Parser(prog="shoulder", description="Shoulder biomechanics on Pinocchio: studies, motions, results and sweeps.")
-    from . import __version__
+    from shoulder import __version__
 
     p.add_argument("--version", action="version", version=f"shoulder {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
@@ -135,7 +135,7 @@ def _progress(args) -> bool:
 
 
 def _laws(gh: str):
-    from .loadsharing import GH
+    from shoulder.loadsharing import GH
 
     return [GH.IDEAL, GH.CLEARANCE] if gh == "both" else [GH(gh)]
 
@@ -146,7 +146,7 @@ def _check_out(args) -> None:
 
 
 def _solve_all(model, motion, args):
-    from .loadsharing import Options, solve
+    from shoulder.loadsharing import Options, solve
 
     options = Options(hand_mass_kg=args.hand_mass_kg, progress=_progress(args), workers=args.workers)
     return {law.value: solve(model, motion, law, options) for law in _laws(args.gh)}
@@ -164,11 +164,10 @@ def _report(results, out) -> None:
 
 
 def _abduction(args, command) -> int:
-    from .kinematics import humerothoracic_angles_deg
-    from .model import load_model
-    from .output import write_results
-    from .rhythm import abduction
-    from .studies import AbductionStudy
+    from shoulder.io import write_results
+    from shoulder.kinematics import abduction, humerothoracic_angles_deg
+    from shoulder.model import load_model
+    from shoulder.studies import AbductionStudy
 
     _check_out(args)
     model = load_model(muscles=args.muscles)
@@ -190,9 +189,8 @@ def _abduction(args, command) -> int:
 
 
 def _solve(args, command) -> int:
-    from .io import read_motion
-    from .model import load_model
-    from .output import write_results
+    from shoulder.io import read_motion, write_results
+    from shoulder.model import load_model
 
     _check_out(args)
     model = load_model(muscles=args.muscles)
@@ -226,7 +224,7 @@ def _view(args, command) -> int:
 
 
 def _sweep(args, command) -> int:
-    from .sweep import read_spec, run_sweep
+    from shoulder.studies.sweep import read_spec, run_sweep
 
     spec = read_spec(args.spec)
     out = args.out if args.out is not None else Path(args.spec.stem)

@@ -14,9 +14,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .model import load_model
-from .scapulothoracic import scapulothoracic_bias, scapulothoracic_jacobian, scapulothoracic_residual
-from .studies import abduction, write_results
+from shoulder.kinematics import (
+    scapulothoracic_bias,
+    scapulothoracic_jacobian,
+    scapulothoracic_residual,
+)
+from shoulder.model import load_model
+from shoulder.studies import abduction, write_results
 
 
 def constraint_residuals(model, data, motion) -> dict[str, np.ndarray]:

@@ -41,3 +41,7 @@ class InfeasibleFrame(ShoulderError, RuntimeError):
 
 class SolverError(ShoulderError, RuntimeError):
     """The QP solver failed on a frame that is not shown to be infeasible (names the frame and the status)."""
+
+
+class HillError(ShoulderError, ValueError):
+    """Invalid Hill-muscle parameters or inputs (a non-positive force, a NaN length, ...)."""

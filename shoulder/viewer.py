@@ -33,7 +33,7 @@ shifted so that the shoulder is at meshcat's origin, where the camera looks.
   ISB frame (anterior, superior, lateral drawn along the thorax's x, y, z), magnified × ``magnification``,
   inside the magnified clearance sphere, with the current position marked by a small sphere.
 * Contact pressure (``pressure=True``, off by default): the glenoid cap of
-  :func:`shoulder.pressure.pressure_for_results` (the native rim on the results' sphere), fixed to the
+  :func:`shoulder.analysis.pressure.pressure_for_results` (the native rim on the results' sphere), fixed to the
   scapula, as tiles coloured per frame by the cartilage pressure at their centres on the fixed scale
   :func:`pressure_colour` (0 to ``pressure_max_MPa``), over a semi-transparent base; the pressure
   centroid's path over the motion (projected radially onto the cap) and the current centroid. A frame
@@ -58,8 +58,8 @@ from typing import Sequence
 import numpy as np
 import pinocchio as pin
 
-from . import _resources
-from .model import BODIES
+from shoulder import _resources
+from shoulder.model import BODIES
 
 ROOT = "/meshcat/shoulder"
 """Meshcat path under which every scene is drawn: ``ROOT/<label>/...``."""
@@ -136,7 +136,7 @@ class PressureFrames:
     Geometry is in the cap's own frame: the scapula's ISB axes with the glenoid centre O (the sphere's
     centre) as origin, metres; ``pose`` places that frame in the thorax at every frame.
 
-    ``cap`` the :class:`~shoulder.glenoid.GlenoidCap`; ``tiles`` (nt, 4, 3) the corners of the
+    ``cap`` the :class:`~shoulder.joint.glenoid.GlenoidCap`; ``tiles`` (nt, 4, 3) the corners of the
     display tiles (the elements of ``cap_mesh(cap, rings, sectors)``, ring-major), ``tile_centres``
     (nt, 3) their centres on the sphere; ``pressure_MPa`` (nf, nt) the pressure at the tile centres
     for the head position that carries the frame's GH reaction (NaN without a field); ``colours``
@@ -354,7 +354,7 @@ def _candidates(ms, topo: _Topology, state, R_body, t_body) -> np.ndarray:
 
 
 def _cap_point(cap, s, phi) -> np.ndarray:
-    """Points of the cap at elliptic-polar coordinates (s, φ) of the glenoid plane (as :func:`~shoulder.pressure.cap_mesh`), from O, ISB axes."""
+    """Points of the cap at elliptic-polar coordinates (s, φ) of the glenoid plane (as :func:`~shoulder.analysis.pressure.cap_mesh`), from O, ISB axes."""
     b, a = cap.semi_axes_m
     X, Y = b * s * np.cos(phi), a * s * np.sin(phi)
     Z = np.sqrt(cap.sphere_radius_m**2 - X**2 - Y**2)
@@ -362,8 +362,8 @@ def _cap_point(cap, s, phi) -> np.ndarray:
 
 
 def default_geometry(results):
-    """The joint geometry the viewer's pressure uses by default: :data:`~shoulder.glenoid.NATIVE`'s rim on the results' sphere (as :func:`~shoulder.pressure.pressure_for_results`)."""
-    from .glenoid import NATIVE, GlenoidCap, JointGeometry
+    """The joint geometry the viewer's pressure uses by default: :data:`~shoulder.joint.glenoid.NATIVE`'s rim on the results' sphere (as :func:`~shoulder.analysis.pressure.pressure_for_results`)."""
+    from shoulder.joint import NATIVE, GlenoidCap, JointGeometry
 
     contact, c = results.options.contact, NATIVE.cap
     cap = GlenoidCap.for_contact(contact, height_m=c.height_m, width_m=c.width_m, version_rad=c.version_rad, inclination_rad=c.inclination_rad)
@@ -388,13 +388,13 @@ def pressure_frames(
     ``frames`` (nf,) the results' frames shown; ``origin_m`` (nf, 3) the glenoid centre O and
     ``R_scapula`` (nf, 3, 3) the scapula body's rotation, in the thorax. Each frame's GH reaction
     (scapula ISB axes) is carried by the cartilage on the fine mesh of
-    :func:`~shoulder.pressure.pressure_for_results` (24 × 72 elements): that gives the head position,
+    :func:`~shoulder.analysis.pressure.pressure_for_results` (24 × 72 elements): that gives the head position,
     the peak and the centroid; the tiles (``rings`` × ``sectors``) show the pressure at their centres for
-    that head position. A frame where :func:`~shoulder.pressure.contact_pressure` fails (the reaction
+    that head position. A frame where :func:`~shoulder.analysis.pressure.contact_pressure` fails (the reaction
     points beyond the rim, or the cartilage cannot carry it) has no field.
     """
-    from .errors import GeometryError
-    from .pressure import cap_mesh, contact_pressure
+    from shoulder.joint.cartilage import cap_mesh, contact_pressure
+    from shoulder.errors import GeometryError
 
     pressure_colour(0.0, pressure_max_MPa)  # checks the scale
     geometry = default_geometry(results) if geometry is None else geometry
@@ -491,9 +491,9 @@ def scene_frames(
         Top (red) of the fixed pressure colour scale, MPa (default 10).
     geometry, layers : JointGeometry, CartilageLayers, optional
         The cap and cartilage of the pressure (defaults: those of
-        :func:`~shoulder.pressure.pressure_for_results`).
+        :func:`~shoulder.analysis.pressure.pressure_for_results`).
     """
-    from .muscles import path_state
+    from shoulder.muscles import path_state
 
     if model.muscle_set is None:
         raise ValueError("the viewer draws the muscles: load the model with muscles='quental' or 'delft'")

@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shoulder import fe_cases as fc
-from shoulder.glenoid import NATIVE, OSTEOARTHRITIC, stability, stability_for_results
-from shoulder.motion import ANGLE_NAMES
-from shoulder.pressure import pressure_for_results
+from shoulder.analysis.pressure import pressure_for_results
+from shoulder.joint.glenoid import NATIVE, OSTEOARTHRITIC, stability
+from shoulder.analysis.stability import stability_for_results
+from shoulder.kinematics import ANGLE_NAMES
+from shoulder.studies import fe_cases as fc
 
 
 def test_stability_cases_table(model):

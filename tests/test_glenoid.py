@@ -8,12 +8,20 @@ import numpy as np
 import pytest
 
 import shoulder
-from shoulder.contact import HertzContact
 from shoulder.errors import GeometryError
-from shoulder.glenoid import (
-    ANATOMICAL_TSA, NATIVE, OSTEOARTHRITIC, PRESETS, GlenoidCap, JointGeometry,
-    rim_cone_generators, rim_cone_rows, stability, stability_test,
-)  # fmt: skip
+from shoulder.joint import HertzContact
+from shoulder.joint.glenoid import (
+    ANATOMICAL_TSA,
+    NATIVE,
+    OSTEOARTHRITIC,
+    PRESETS,
+    GlenoidCap,
+    JointGeometry,
+    rim_cone_generators,
+    rim_cone_rows,
+    stability,
+)
+from shoulder.analysis.stability import stability_test  # fmt: skip
 
 
 def test_rim_angles_in_closed_form():
@@ -67,28 +75,28 @@ def test_stability_ratio_is_invariant_under_rotation_of_the_cap_with_the_force()
 @pytest.mark.parametrize("direction", [(0.0, -1.0, 0.0), (-1.0, 0.0, 0.0), (0.3, 0.7, 0.1)])
 def test_stability_limit_is_normal_times_tan_rim_angle(direction):
     cap = NATIVE.cap
-    res = stability_test(None, 750.0, 430.0, direction, cap=cap, cartilage=False)
+    res = stability_test(750.0, 430.0, direction, cap=cap, cartilage=False)
     assert res.limit_N == pytest.approx(750.0 * np.tan(res.rim_angle_rad), rel=1e-14)
     # just inside and just outside the limit
-    assert stability_test(None, 750.0, 0.999 * res.limit_N, direction, cap=cap, cartilage=False).stable
-    assert not stability_test(None, 750.0, 1.001 * res.limit_N, direction, cap=cap, cartilage=False).stable
+    assert stability_test(750.0, 0.999 * res.limit_N, direction, cap=cap, cartilage=False).stable
+    assert not stability_test(750.0, 1.001 * res.limit_N, direction, cap=cap, cartilage=False).stable
     # the resultant meets the sphere exactly on the rim at the limit
-    at = stability_test(None, 750.0, res.limit_N, direction, cap=cap, cartilage=False)
+    at = stability_test(750.0, res.limit_N, direction, cap=cap, cartilage=False)
     assert stability(cap, -at.resultant_N).ratio[0] == pytest.approx(1.0, rel=1e-12)
 
 
 def test_stability_test_entry_point_paper_001(model):
-    down = shoulder.glenoid.stability_test(model, normal_N=750.0, transverse_N=430.0, direction=(0, -1, 0))
-    back = shoulder.glenoid.stability_test(model, normal_N=750.0, transverse_N=430.0, direction=(-1, 0, 0))
+    down = shoulder.analysis.stability.stability_test(normal_N=750.0, transverse_N=430.0, direction=(0, -1, 0))
+    back = shoulder.analysis.stability.stability_test(normal_N=750.0, transverse_N=430.0, direction=(-1, 0, 0))
     # Paper 001 (T3): stable when the transverse load is vertical (downward), unstable horizontally
     # (backward); with its cartilage layers the surrogate gives the same verdicts.
     assert down.stable
     assert not back.stable
     assert down.limit_N > back.limit_N  # the glenoid is taller than wide
-    rigid = shoulder.glenoid.stability_test(model, normal_N=750.0, transverse_N=430.0, direction=(-1, 0, 0), cartilage=False)
+    rigid = shoulder.analysis.stability.stability_test(normal_N=750.0, transverse_N=430.0, direction=(-1, 0, 0), cartilage=False)
     assert rigid.stable and rigid.limit_N > back.limit_N  # the rigid cap alone would hold it
     with pytest.raises(ValueError, match="along the glenoid axis"):
-        stability_test(model, direction=NATIVE.cap.axis)
+        stability_test(direction=NATIVE.cap.axis)
 
 
 def test_polyhedral_cone_is_inscribed_and_converges():
@@ -102,8 +110,8 @@ def test_polyhedral_cone_is_inscribed_and_converges():
     mid = g + np.roll(g, -1, axis=0)
     assert np.all(stability(cap, mid).ratio < 1.0)
     # a force just beyond the rim is excluded
-    rigid_limit = stability_test(None, 1.0, 0.0, (0, -1, 0), cap=cap, cartilage=False).limit_N
-    outside = stability_test(None, 1.0, 1.01 * rigid_limit, (0, -1, 0), cap=cap, cartilage=False)
+    rigid_limit = stability_test(1.0, 0.0, (0, -1, 0), cap=cap, cartilage=False).limit_N
+    outside = stability_test(1.0, 1.01 * rigid_limit, (0, -1, 0), cap=cap, cartilage=False)
     assert np.min(C @ (-outside.resultant_N)) < 0
     # the worst ratio on the facets' midlines goes to 1 as facets grow (about 1/m²)
     worst = []
@@ -135,7 +143,7 @@ def test_presets_are_frozen_deterministic_and_consistent():
     assert ANATOMICAL_TSA.contact.clearance_m == pytest.approx(0.005)
     assert OSTEOARTHRITIC.cap.version_rad < NATIVE.cap.version_rad  # retroverted
     assert OSTEOARTHRITIC.contact.head_radius_m > NATIVE.contact.head_radius_m  # flattened head
-    again = shoulder.glenoid.JointGeometry(NATIVE.name, HertzContact(), GlenoidCap.for_contact(HertzContact()), NATIVE.source)
+    again = shoulder.joint.glenoid.JointGeometry(NATIVE.name, HertzContact(), GlenoidCap.for_contact(HertzContact()), NATIVE.source)
     assert again == NATIVE and hash(again) == hash(NATIVE)
 
 

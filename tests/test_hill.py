@@ -1,4 +1,4 @@
-"""Hill muscle model (shoulder.hill): curve properties, slopes, force parts, hand values.
+"""Hill muscle model (shoulder.muscles.hill): curve properties, slopes, force parts, hand values.
 
 Finite differences: central, step h = 1e-6 on dimensionless arguments of order 1.
 Error bound: truncation h²·max|f'''|/6 plus rounding ≈ 2 ε |f| / h (ε = 2.2e-16).
@@ -17,8 +17,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from shoulder import hill
-from shoulder.hill import (
+from shoulder.muscles import hill
+from shoulder.muscles.hill import (
     HillError,
     HillParameters,
     active_force_length,
@@ -359,7 +359,7 @@ def _agree(compiled, reference, f0):
 
 @pytest.mark.parametrize("shape", [(3,), (4, 3), (2, 5, 3)])
 def test_compiled_force_parts_equal_the_curve_functions(shape):
-    """Float arrays go to the compiled kernel (shoulder/csrc/hill.c); lists take the validating path through
+    """Float arrays go to the compiled kernel (shoulder/kernels/csrc/hill.c); lists take the validating path through
     the curve functions. Both must give the same numbers on every branch of every curve: lengths below
     slack, below and above optimal, on the passive curve's linear part (L̃ > 2), and velocities on the toe,
     the concentric and the eccentric hyperbolas."""
@@ -371,11 +371,11 @@ def test_compiled_force_parts_equal_the_curve_functions(shape):
         v_norm = spread * rng.standard_normal(shape)
         L = p.tendon_slack_length_m + scale * l_norm
         V = p.max_contraction_velocity_L0_per_s * scale * v_norm
-        compiled = p._kernel(L, V)  # (the kernel itself: force_parts would fall back to the curves on None)
+        compiled = hill.force_parts_compiled(p, L, V)  # (the kernel itself: force_parts would fall back to the curves on None)
         assert compiled is not None and all(f.shape == shape for f in compiled)
         for f, g in zip(force_parts(p, L, V), compiled):
             np.testing.assert_array_equal(f, g)  # float arrays go to the kernel
-        _agree(compiled, hill._force_parts_curves(p, L.tolist(), V.tolist()), p.max_isometric_force_N)
+        _agree(compiled, hill.force_parts_reference(p, L.tolist(), V.tolist()), p.max_isometric_force_N)
     # Every branch, and the points where they meet: L̃ − 1 < −10 (clipped), L̃ = 1, L̃_lin = 2 and beyond;
     # Ṽ on the toe and at its two ends, Ṽ = 0 (fV exactly 1) and a fast lengthening.
     n = 9
@@ -386,8 +386,8 @@ def test_compiled_force_parts_equal_the_curve_functions(shape):
     for v_norm in (np.array([hill.FV_TOE_FROM, -0.9, -0.5, 0.0, 0.0, 0.4, 50.0, 0.0, 1e-12]),
                    np.array([-2.0, hill._FV_TOE_ZERO, -1.0, -0.99, hill.FV_TOE_FROM - 1e-9, 0.0, 0.1, 0.2, 0.3])):
         L, V = 0.05 + s1 * l_norm, 10.0 * s1 * v_norm
-        active, passive = p1._kernel(L, V)
-        _agree((active, passive), hill._force_parts_curves(p1, L.tolist(), V.tolist()), p1.max_isometric_force_N)
+        active, passive = hill.force_parts_compiled(p1, L, V)
+        _agree((active, passive), hill.force_parts_reference(p1, L.tolist(), V.tolist()), p1.max_isometric_force_N)
     assert active[1] == 0.0 and passive[:4].tolist() == [0.0] * 4  # on the toe's zero; no passive force up to L̃ = 1
 
 
@@ -397,14 +397,12 @@ def test_compiled_force_parts_survive_pickling():
 
     p = params_example()
     L, V = p.tendon_slack_length_m + 0.9 * p.optimal_fibre_length_m, np.full(3, 0.01)
-    before = force_parts(p, L, V)
-    assert "_kernel" in vars(p)
-    again = pickle.loads(pickle.dumps(p))
-    assert "_kernel" not in vars(again)
+    before = force_parts(p, L, V)  # (the kernel is made and cached for p)
+    again = pickle.loads(pickle.dumps(p))  # a fresh object: its kernel is made anew
     for a, b in zip(force_parts(again, L, V), before):
         np.testing.assert_array_equal(a, b)
     with pytest.raises(ValueError, match="need one shape"):
-        p._kernel(np.tile(L, (2, 1)), V)  # the kernel itself checks shapes: it must not read past V
+        hill.force_parts_compiled(p, np.tile(L, (2, 1)), V)  # the kernel itself checks shapes: it must not read past V
 
 
 def test_compiled_force_parts_still_reject_non_finite_arrays():

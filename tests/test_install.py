@@ -31,9 +31,9 @@ def test_wheel_carries_the_model_files(tmp_path):
         assert r.data_root() == Path(r"{site}") / "shoulder" / "_data", r.data_root()
         meshes = sorted(p.name for p in r.meshes_dir().glob("*.stl"))
         assert meshes == ["clavicle.stl", "humerus.stl", "radius.stl", "scapula.stl", "thorax_ribs.stl", "thorax_spine.stl", "ulna.stl"], meshes
-        import shoulder.native as native
+        import shoulder.kernels.native as native
         lib = native._locate()  # the compiled kernels came with the wheel: nothing is built at run time
-        assert lib.parent == Path(r"{site}") / "shoulder", lib
+        assert lib.parent == Path(r"{site}") / "shoulder" / "kernels", lib
         assert native.library().sh_source_hash().decode() in lib.name
         m = shoulder.load_model()
         assert (m.nq, m.nv) == (17, 14)

@@ -41,7 +41,7 @@ def test_round_trip(fmt, written, motion, model):
 
 def test_mot_with_isb_angle_names(tmp_path, motion, model):
     path = tmp_path / "isb.mot"
-    io._write_opensim_table(path, "isb", ("time", *shoulder.ANGLE_NAMES), np.column_stack([motion.t, motion.angles]), in_degrees=False)
+    io.write_opensim_table(path, "isb", ("time", *shoulder.ANGLE_NAMES), np.column_stack([motion.t, motion.angles]), in_degrees=False)
     back = io.read_motion(path, model)
     assert np.abs(back.angles - motion.angles).max() < 1e-12
 

@@ -1,4 +1,4 @@
-"""Tests of shoulder.landmarks: ISB segment frames and the sphere fit."""
+"""Tests of shoulder.math.landmarks: ISB segment frames and the sphere fit."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from shoulder.errors import GeometryError
-from shoulder.landmarks import (
+from shoulder.math.landmarks import (
     SphereFit,
     clavicle_frame,
     fit_sphere,

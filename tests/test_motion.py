@@ -9,7 +9,7 @@ import pytest
 import shoulder
 from shoulder import ANGLE_NAMES
 from shoulder.errors import ConstraintError, JointRangeError, MotionError
-from shoulder.rhythm import RHYTHM_TABLE_DEG, girdle_rhythm, quintic_time_law
+from shoulder.kinematics.rhythm import RHYTHM_TABLE_DEG, girdle_rhythm, quintic_time_law
 
 COL = {name: i for i, name in enumerate(ANGLE_NAMES)}
 
@@ -225,7 +225,7 @@ def test_missing_and_binary_csv(model, tmp_path):
 
 def test_joint_angles_round_trip_the_configuration(abduction_motion, model):
     """The joint angles reported for range checks rebuild each joint's rotation."""
-    from shoulder.rotations import euler_to_matrix
+    from shoulder.math.rotations import euler_to_matrix
 
     ja = shoulder.joint_angles(model, abduction_motion)
     q = abduction_motion.q

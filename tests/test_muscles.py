@@ -237,18 +237,69 @@ def test_calibration_table_in_the_docs_matches_the_model(model):
     """docs/muscles.md's table of normalised fibre lengths is the one the code computes."""
     from pathlib import Path
 
-    from shoulder.calibration import fibre_length_table
+    from shoulder.muscles.calibration import fibre_length_table
 
     doc = (Path(__file__).resolve().parents[1] / "docs" / "muscles.md").read_text()
     start, end = "<!-- calibration-table:start -->\n", "\n<!-- calibration-table:end -->"
-    assert doc[doc.index(start) + len(start) : doc.index(end)] == fibre_length_table(model, model.calibration)
+    assert doc[doc.index(start) + len(start) : doc.index(end)] == fibre_length_table(model)
 
 
-def test_calibration_centres_every_fibre_on_its_optimal_length(model):
-    c = model.calibration
-    np.testing.assert_allclose(0.5 * (c.fibre_min + c.fibre_max), 1.0, atol=1e-12)
+def _fibre_span(model, motion):
+    """Each bundle's normalised fibre length range over the frames of a motion, from the paths themselves."""
+    from shoulder.muscles.hill import normalised_fibre_state
+
+    data = model.create_data()
+    L = np.array([shoulder.bundle_lengths(model, data, q) for q in motion.q])
+    fibre = normalised_fibre_state(model.muscle_set.hill, L, np.zeros_like(L))[0]
+    return fibre.min(axis=0), fibre.max(axis=0)
+
+
+@pytest.mark.parametrize("subject", [{}, {"mass_kg": 60.0, "height_m": 1.62}])
+def test_stored_calibration_centres_every_fibre_over_the_reference_postures(subject):
+    """The calibration load_model reads from the file (written at the data set's subject and scaled here) centres
+    each fibre on its optimal length over the reference postures evaluated on this model's own paths: the file,
+    its scaling with the subject and the paths agree. DAS4's values do not (biceps short head at 1.04-1.57)."""
+    model = shoulder.load_model(**subject)
+    lo, hi = _fibre_span(model, shoulder.kinematics.reference_postures(model))
+    changed = model.calibration.l0_changed
+    np.testing.assert_allclose(0.5 * (lo + hi), 1.0, atol=1e-9)  # (the file keeps 12 decimals of each length)
+    assert np.all(model.muscle_set.hill.tendon_slack_length_m[changed] == 0.0)
     assert np.all(model.muscle_set.hill.tendon_slack_length_m >= 0)
-    assert c.fibre_min.min() > 0.7 and c.fibre_max.max() < 1.3
-    # DAS4's own values leave biceps brachii stretched far past its optimum on these paths.
+    raw = shoulder.load_model(calibrate=False, **subject)
+    d_lo, d_hi = _fibre_span(raw, shoulder.kinematics.reference_postures(raw))
     i = model.bundles.index("bic_b_1")
-    assert c.das4_fibre_max[i] > 1.5 and c.das4_fibre_min[i] > 1.4
+    assert d_hi[i] > 1.5 and 0.5 * (d_lo[i] + d_hi[i]) > 1.25  # DAS4's biceps short head: 1.04-1.57
+    assert 0.5 * (lo[i] + hi[i]) == pytest.approx(1.0, abs=1e-9)
+
+
+def test_stored_calibration_is_what_the_rule_gives():
+    """urdf/muscles_*.calibration.json is up to date with the paths, postures and rule (tools/calibrate_muscles.py)."""
+    import json
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    sys.path.insert(0, str(root / "tools"))
+    try:
+        from calibrate_muscles import calibration_text
+    finally:
+        sys.path.pop(0)
+    for name in shoulder.model.MUSCLE_SETS:
+        fresh = json.loads(calibration_text(name))
+        stored = json.loads((root / "urdf" / f"muscles_{name}.calibration.json").read_text())
+        assert fresh["reference_postures"] == stored["reference_postures"]
+        for a, b in zip(fresh["bundles"], stored["bundles"]):
+            assert a["name"] == b["name"] and a["l0_changed"] == b["l0_changed"]
+            for key in ("optimal_fibre_length_m", "tendon_slack_length_m", "length_min_m", "length_max_m"):
+                assert abs(a[key] - b[key]) <= 1e-9, (name, a["name"], key)
+
+
+def test_calibrate_to_a_motion_of_ones_own(model):
+    """shoulder.calibrate centres the fibres over the motion it is given, from DAS4's values."""
+    motion = shoulder.abduction(start_deg=30.0, stop_deg=90.0, rate_hz=5.0, model=model)
+    own = shoulder.calibrate(model, motion)
+    lo, hi = _fibre_span(own, motion)
+    moved = hi - lo > 1e-6  # bundles that change length over this motion
+    np.testing.assert_allclose(0.5 * (lo + hi)[moved], 1.0, atol=1e-12)
+    assert own.calibration.reference == motion.source and model.calibration.reference != motion.source
+    np.testing.assert_array_equal(own.muscle_set.das4_hill.tendon_slack_length_m, model.muscle_set.das4_hill.tendon_slack_length_m)

@@ -13,8 +13,9 @@ import numpy as np
 import pytest
 
 import shoulder
-from shoulder import _build_native, muscles, native
-
+from shoulder import muscles
+from shoulder.kernels import build as _build_native
+from shoulder.kernels import native
 
 # ----------------------------------------------------------------------------- building
 
@@ -63,17 +64,8 @@ def set_and_motion(request):
 
 
 def _state_R(model, data, q, compiled: bool):
-    if compiled:
-        length, J, W = muscles.line_coordinates(model, data, q)
-        ws = data.paths
-        tangents = {k: v.copy() for k, v in ws.tangents.items()}
-        wraps = {k: v.astype(bool) for k, v in ws.wraps.items()}
-        inside = {k: v.astype(bool) for k, v in ws.inside.items()}
-        points = ws.points.copy()
-    else:
-        length, points, _, tangents, wraps, inside, W = muscles._reference_evaluate(model, data, q, lines=True)
-        _, _, J = muscles._body_placements(model, data, q, jacobians=True)
-    return length, points, tangents, wraps, inside, W, np.einsum("nbk,bkv->nv", W, J)
+    p = muscles.evaluate_paths(model, data, q, jacobian=True, reference=not compiled)
+    return p.length, p.points, p.tangents, p.wraps, p.inside, p.W, p.R
 
 
 def test_compiled_paths_agree_with_the_reference(set_and_motion):

@@ -1,4 +1,4 @@
-"""The compiled ellipsoid wrap (shoulder.native.wrap_ellipsoid) against the numpy reference.
+"""The compiled ellipsoid wrap (shoulder.kernels.native.wrap_ellipsoid) against the numpy reference.
 
 Both run the same algorithm (docs/wrapping.md, "The ellipsoid"): the same wrap test and
 straight rows, the same unknowns and objective, Newton with the same safeguards and the
@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from shoulder import native
-from shoulder import wrapping as ref
-from shoulder.wrapping import EllipsoidState
+from shoulder.kernels import native
+from shoulder.kernels import wrapping as ref
+from shoulder.kernels.wrapping import EllipsoidState
 
 THORAX = np.array([0.0944, 0.2079, 0.147])
 """DAS4's thoracic wall (x anterior, y up, z lateral), m."""

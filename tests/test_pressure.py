@@ -7,9 +7,17 @@ import dataclasses
 import numpy as np
 import pytest
 
+from shoulder.joint.cartilage import (
+    CartilageLayers,
+    LayerLaw,
+    cap_mesh,
+    contact_pressure,
+)
+from shoulder.analysis.stability import cartilage_stability_limit
+from shoulder.analysis.pressure import pressure_for_forces
 from shoulder.errors import GeometryError
-from shoulder.glenoid import NATIVE, GlenoidCap, stability_test
-from shoulder.pressure import CartilageLayers, LayerLaw, cap_mesh, cartilage_stability_limit, contact_pressure, pressure_for_forces
+from shoulder.joint.glenoid import NATIVE, GlenoidCap
+from shoulder.analysis.stability import stability_test
 
 R_HEAD = NATIVE.contact.head_radius_m
 
@@ -45,7 +53,7 @@ def test_integrated_pressure_equals_the_force_and_centred_load_is_on_the_axis(la
 
 def test_off_centre_force_is_matched_and_centroid_moves_toward_the_load():
     mesh = cap_mesh(NATIVE.cap, rings=24, sectors=72)
-    st = stability_test(None, 500.0, 150.0, (0.0, -1.0, 0.0), cartilage=False)  # push the head inferiorly
+    st = stability_test(500.0, 150.0, (0.0, -1.0, 0.0), cartilage=False)  # push the head inferiorly
     p = contact_pressure(mesh, None, head_radius_m=R_HEAD, force_N=-st.resultant_N)
     assert np.linalg.norm(p.force_N + st.resultant_N) < 1e-4 * np.linalg.norm(st.resultant_N)
     assert p.centroid_plane_m[1] < -1e-3  # inferior
@@ -97,7 +105,7 @@ def test_layer_laws_small_strain_and_derivative():
 
 def test_force_beyond_the_rim_raises():
     mesh = cap_mesh(NATIVE.cap, rings=8, sectors=24)
-    st = stability_test(None, 100.0, 400.0, (-1.0, 0.0, 0.0), cartilage=False)
+    st = stability_test(100.0, 400.0, (-1.0, 0.0, 0.0), cartilage=False)
     with pytest.raises(GeometryError, match="leaves the glenoid"):
         contact_pressure(mesh, None, head_radius_m=R_HEAD, force_N=-st.resultant_N)
     with pytest.raises(ValueError, match="exactly one"):
@@ -106,7 +114,7 @@ def test_force_beyond_the_rim_raises():
 
 def test_cartilage_limit_is_below_the_rigid_one_and_tends_to_it_when_stiff():
     mesh = cap_mesh(NATIVE.cap, rings=16, sectors=48)
-    rigid = stability_test(None, 750.0, 0.0, (-1.0, 0.0, 0.0), cartilage=False).limit_N
+    rigid = stability_test(750.0, 0.0, (-1.0, 0.0, 0.0), cartilage=False).limit_N
     soft = cartilage_stability_limit(NATIVE, 750.0, (-1.0, 0.0, 0.0), mesh=mesh, tolerance_N=5.0)
     stiff = cartilage_stability_limit(NATIVE, 750.0, (-1.0, 0.0, 0.0), CartilageLayers(youngs_modulus_Pa=1e10), mesh=mesh, tolerance_N=5.0)
     assert soft < stiff <= rigid

@@ -1,4 +1,4 @@
-"""Tests of shoulder.rotations: Euler angles, matrices and angular kinematics."""
+"""Tests of shoulder.math.rotations: Euler angles, matrices and angular kinematics."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from shoulder.errors import GeometryError
-from shoulder.rotations import (
+from shoulder.math.rotations import (
     GIMBAL_LOCK_TOLERANCE,
     SEQUENCES,
     angular_acceleration,

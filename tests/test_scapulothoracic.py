@@ -7,8 +7,15 @@ import pinocchio as pin
 import pytest
 from conftest import random_configuration
 
-from shoulder import scapulothoracic_bias, scapulothoracic_jacobian, scapulothoracic_residual
-from shoulder.scapulothoracic import contact_positions, ellipsoid_radial_distance
+from shoulder import (
+    scapulothoracic_bias,
+    scapulothoracic_jacobian,
+    scapulothoracic_residual,
+)
+from shoulder.kinematics.scapulothoracic import (
+    contact_positions,
+    ellipsoid_radial_distance,
+)
 
 
 def test_radial_distance_of_a_sphere_is_the_distance_to_its_surface(rng):
@@ -107,7 +114,7 @@ def test_bias_is_the_second_derivative_of_the_residual(model, data, rng):
 
 def test_gradient_alone_equals_the_full_evaluation(rng):
     """Load sharing computes only ∇φ (ellipsoid_gradient): the same as ellipsoid_radial_distance's, to rounding."""
-    from shoulder.scapulothoracic import ellipsoid_gradient
+    from shoulder.kinematics.scapulothoracic import ellipsoid_gradient
 
     radii, centre = np.array([0.0944, 0.2079, 0.147]), np.array([-0.06, -0.15, 0.0])
     p = centre + rng.normal(size=(50, 3)) * 0.12
@@ -118,7 +125,7 @@ def test_gradient_alone_equals_the_full_evaluation(rng):
 def test_jacobian_rows_equal_pinocchios_frame_jacobians(model, data, rng):
     """The rows are built from the joints' WORLD Jacobians and placements (n̂ᵀ J_v + (p × n̂)ᵀ J_ω on the point's
     support), without frame look-ups; they must equal ∇φᵀ J_p with Pinocchio's own frame Jacobians."""
-    from shoulder.scapulothoracic import CONTACTS, cross, jacobian_rows
+    from shoulder.kinematics.scapulothoracic import CONTACTS, cross, jacobian_rows
 
     pm, pd = model.pin_model, data.pin_data
     a, b = rng.normal(size=(6, 3)), rng.normal(size=(6, 3))

@@ -8,14 +8,13 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from shoulder import sweep
-from shoulder.sweep import SpecError
+from shoulder.studies import sweep
+from shoulder.studies.sweep import SpecError
 
 SPEC = """
 [study]

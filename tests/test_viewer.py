@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 import shoulder
+from shoulder.analysis.pressure import pressure_for_results
 from shoulder import viewer as V
 
 RATE_HZ = 10.0  # 31 frames: the scene is the same at any rate
@@ -233,13 +234,13 @@ def test_pressure_is_off_by_default(scene):
 
 
 def test_pressure_frames_follow_the_results(model, clearance, pressure_scene):
-    from shoulder.pressure import cap_mesh, contact_pressure
+    from shoulder.joint.cartilage import cap_mesh, contact_pressure
 
     P, nf = pressure_scene.pressure, pressure_scene.n_frames
     nt = len(P.tiles)
     assert nt == 8 * 24 and P.tiles.shape == (nt, 4, 3) and P.tile_centres.shape == (nt, 3)
     assert P.pressure_MPa.shape == (nf, nt) and P.colours.shape == (nf, nt, 3) and P.has_field.shape == (nf,)
-    table = clearance.pressure  # the per-frame table: frames with a field are the carried ones
+    table = pressure_for_results(model, clearance)  # the per-frame table: frames with a field are the carried ones
     np.testing.assert_array_equal(P.has_field, table["carried"].to_numpy(bool))
     assert P.has_field.any() and not P.has_field.all()  # this abduction starts with the head off the cap
     np.testing.assert_allclose(P.peak_MPa[P.has_field], table["peak_MPa"].to_numpy()[P.has_field], rtol=1e-9)
@@ -283,7 +284,7 @@ def test_centroid_path_lies_on_the_cap(model, clearance, pressure_scene):
     np.testing.assert_allclose(np.linalg.norm(P.path, axis=1), R, rtol=1e-12)  # on the sphere
     assert np.all(cap.contains(P.path))  # inside the rim
     # along the centroid of the per-frame table (which lies inside the sphere, a mean of its points)
-    G = 1e-3 * clearance.pressure[["centroid_x_mm", "centroid_y_mm", "centroid_z_mm"]].to_numpy()[on]
+    G = 1e-3 * pressure_for_results(model, clearance)[["centroid_x_mm", "centroid_y_mm", "centroid_z_mm"]].to_numpy()[on]
     np.testing.assert_allclose(P.path, R * G / np.linalg.norm(G, axis=1, keepdims=True), atol=1e-12)
     # the marker sits on the centroid where there is one, on the sphere everywhere
     np.testing.assert_allclose(P.marker.position[on], P.centroid[on])

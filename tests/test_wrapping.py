@@ -10,15 +10,15 @@ import pytest
 from scipy.optimize import minimize
 from scipy.spatial.transform import Rotation
 
-from shoulder import native, wrapping
-from shoulder.wrapping import wrap_cylinder, wrap_ellipsoid, wrap_sphere
+from shoulder.kernels import native, wrapping
+from shoulder.kernels.wrapping import wrap_cylinder, wrap_ellipsoid, wrap_sphere
 
 IMPLEMENTATIONS = {"reference": wrapping, "compiled": native}
 
 
 @pytest.fixture(params=sorted(IMPLEMENTATIONS), autouse=True)
 def implementation(request, monkeypatch):
-    """Every test here runs twice: on the numpy reference (shoulder.wrapping) and on the compiled kernels (shoulder.native)."""
+    """Every test here runs twice: on the numpy reference (shoulder.kernels.wrapping) and on the compiled kernels (shoulder.kernels.native)."""
     for name in ("wrap_sphere", "wrap_cylinder", "wrap_ellipsoid"):
         monkeypatch.setitem(globals(), name, getattr(IMPLEMENTATIONS[request.param], name))
     return request.param

@@ -19,8 +19,7 @@ import numpy as np
 import pytest
 
 import shoulder
-from shoulder.motion import quaternion_xyzw
-from shoulder.rotations import euler_to_matrix
+from shoulder.math.rotations import euler_to_matrix, matrix_to_quaternion
 
 osim = pytest.importorskip("opensim", reason="OpenSim is not installed (pip install opensim): this optional cross-check needs it")
 pytestmark = [pytest.mark.slow, pytest.mark.opensim]
@@ -58,7 +57,7 @@ class _Pair:
             rotation = euler_to_matrix(np.array([c[k], -c[k + 1], c[k + 2]]), seq)  # file y, z, x|y → ISB Y, −X, Z|Y
             j = m.joints[joint]
             i = j.idx_q if j.kind == "spherical" else j.idx_q + 3
-            q[i : i + 4] = quaternion_xyzw(rotation[None])[0]
+            q[i : i + 4] = matrix_to_quaternion(rotation[None])[0]
         q[m.joints["hu"].idx_q], q[m.joints["ru"].idx_q] = c[9], c[10]
         return q
 
