@@ -225,7 +225,7 @@ class GlenoidFit:
 
     def summary(self) -> dict[str, float]:
         """The fit in millimetres and degrees, for reports."""
-        a, b = self.ellipse.semi_axes_m
+        a, b = (float(x) for x in self.ellipse.semi_axes_m)
         return {
             "sphere_radius_mm": 1e3 * self.sphere_radius_m,
             "sphere_radius_se_mm": 1e3 * self.sphere_radius_se_m,
@@ -278,7 +278,7 @@ def _mesh_arrays(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _triangles(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Unit normals (m, 3), areas (m,) and centroids (m, 3); normals out of a closed mesh."""
+    """Unit normals (m, 3) by the winding (right-hand rule), areas (m,) and centroids (m, 3)."""
     a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
     cross = np.cross(b - a, c - a)
     double_area = np.linalg.norm(cross, axis=1)
@@ -308,7 +308,7 @@ def _edges(F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 # Selection
 
 
-def _grow(seed: int, normals, centroids, pairs, cos_crease, cos_normal, reference) -> np.ndarray:
+def _grow(seed: int, normals, pairs, cos_crease, cos_normal, reference) -> np.ndarray:
     """Faces reachable from ``seed`` under the selection rule; ``reference(in_patch, faces)`` gives unit normals."""
     src, dst = pairs
     dihedral_ok = np.einsum("ij,ij->i", normals[src], normals[dst]) > cos_crease
@@ -418,8 +418,9 @@ def _fit_ellipse(uv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _glenoid_frame(version: float, inclination: float) -> np.ndarray:
-    cap = GlenoidCap(sphere_radius_m=1.0, height_m=0.5, width_m=0.5, version_rad=version, inclination_rad=inclination)
-    return cap.frame
+    """G = R_y(version) R_x(−inclination), :attr:`shoulder.glenoid.GlenoidCap.frame`'s convention."""
+    cv, sv, ci, si = np.cos(version), np.sin(version), np.cos(inclination), np.sin(inclination)
+    return np.array([[cv, -sv * si, sv * ci], [0.0, ci, si], [-sv, -cv * si, cv * ci]])
 
 
 def _as_frame(scapula_isb) -> tuple[np.ndarray, np.ndarray]:
@@ -496,7 +497,7 @@ def fit_glenoid(vertices, faces, scapula_isb, centre_guess, *, options: GlenoidF
         m = (normals[in_patch] * areas[in_patch, None]).sum(axis=0)
         return np.broadcast_to(m / np.linalg.norm(m), (len(faces), 3))
 
-    patch = _grow(seed, normals, centroids, pairs, cos_crease, cos_normal, mean_normal)
+    patch = _grow(seed, normals, pairs, cos_crease, cos_normal, mean_normal)
     for iteration in range(1, options.max_iterations + 1):
         vertex_indices = np.unique(F[patch])
         if len(vertex_indices) < 5:
@@ -510,7 +511,7 @@ def fit_glenoid(vertices, faces, scapula_isb, centre_guess, *, options: GlenoidF
             d = centre - centroids[faces]
             return d / np.linalg.norm(d, axis=1)[:, None]
 
-        again = _grow(seed, normals, centroids, pairs, cos_crease, cos_normal, radial)
+        again = _grow(seed, normals, pairs, cos_crease, cos_normal, radial)
         if np.array_equal(again, patch):
             break
         patch = again

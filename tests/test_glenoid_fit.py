@@ -173,6 +173,10 @@ def test_the_fit_does_not_depend_on_the_mesh_frame(skeleton, bundled, rng):
         np.testing.assert_allclose(getattr(moved, name), getattr(bundled, name), atol=1e-9)
     for name in ("sphere_radius_m", "height_m", "width_m", "version_rad", "inclination_rad"):
         assert getattr(moved, name) == pytest.approx(getattr(bundled, name), abs=1e-9)
+    # a closed mesh wound inward is turned round
+    inward = fit_glenoid(vertices, faces[:, ::-1], isb, guess)
+    np.testing.assert_array_equal(inward.face_indices, bundled.face_indices)
+    assert inward.sphere_radius_m == pytest.approx(bundled.sphere_radius_m, abs=1e-12)
 
 
 def test_the_fit_scales_with_the_subject(skeleton, bundled):
