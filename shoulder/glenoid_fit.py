@@ -327,7 +327,7 @@ def _grow(seed: int, normals, pairs, cos_crease, cos_normal, reference) -> np.nd
     return np.flatnonzero(in_patch)
 
 
-def _rim_loop(F: np.ndarray, face_edges, edges, patch: np.ndarray, P: np.ndarray) -> np.ndarray:
+def _rim_loop(face_edges, edges, patch: np.ndarray, P: np.ndarray) -> np.ndarray:
     """Vertex indices of the longest closed boundary loop of the patch, in walking order."""
     count = np.bincount(face_edges[patch].reshape(-1), minlength=len(edges))
     boundary = edges[count == 1]
@@ -397,7 +397,7 @@ def _fit_ellipse(uv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     T = -np.linalg.solve(S3, S2.T)
     M = S1 + S2 @ T
     M = np.vstack([M[2] / 2.0, -M[1], M[0] / 2.0])
-    w, vec = np.linalg.eig(M)
+    vec = np.linalg.eig(M)[1]
     vec = np.real(vec)
     cond = 4.0 * vec[0] * vec[2] - vec[1] ** 2
     if not np.any(cond > 0):
@@ -411,9 +411,9 @@ def _fit_ellipse(uv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if f > 0:  # the conic's sign is arbitrary: make its quadratic form positive inside
         Q, f = -Q, -f
     lam, axes = np.linalg.eigh(Q)  # ascending: the smaller eigenvalue is the major axis
-    semi = np.sqrt(-f / lam)
-    if not np.all(np.isfinite(semi)):
+    if not (f < 0 and lam[0] > 0):
         raise GeometryError("the rim's least-squares conic is not an ellipse")
+    semi = np.sqrt(-f / lam)
     return mean + s * centre, s * semi, axes[:, 0]
 
 
@@ -517,12 +517,12 @@ def fit_glenoid(vertices, faces, scapula_isb, centre_guess, *, options: GlenoidF
         patch = again
     else:
         raise GeometryError(f"the articular patch did not settle in {options.max_iterations} sphere-based re-selections; change GlenoidFitOptions")
-    return _describe(P, F, patch, vertex_indices, centre, radius, residuals, se, face_edges, edges, iteration)
+    return _describe(P, patch, vertex_indices, centre, radius, residuals, se, face_edges, edges, iteration)
 
 
-def _describe(P, F, patch, vertex_indices, centre, radius, residuals, se, face_edges, edges, iterations) -> GlenoidFit:
+def _describe(P, patch, vertex_indices, centre, radius, residuals, se, face_edges, edges, iterations) -> GlenoidFit:
     """The GlenoidFit of a settled patch and its sphere (every array in the ISB frame)."""
-    loop = _rim_loop(F, face_edges, edges, patch, P)
+    loop = _rim_loop(face_edges, edges, patch, P)
     rim = P[loop]
     mean = rim.mean(axis=0)
     n = np.linalg.svd(rim - mean)[2][2]
