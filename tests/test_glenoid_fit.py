@@ -6,10 +6,15 @@ import numpy as np
 import pytest
 
 import shoulder
-from shoulder.contact import HertzContact
 from shoulder.errors import DataFileError, GeometryError
-from shoulder.glenoid import GlenoidCap
-from shoulder.glenoid_fit import GlenoidFitOptions, fit_bundled_glenoid, fit_glenoid, read_stl
+from shoulder.joint.fit import (
+    GlenoidFitOptions,
+    fit_bundled_glenoid,
+    fit_glenoid,
+    read_stl,
+)
+from shoulder.joint.glenoid import GlenoidCap
+from shoulder.joint.hertz import HertzContact
 
 
 def _rotation(rng) -> np.ndarray:

@@ -28,12 +28,12 @@ The rim is the boundary of the patch (edges with one patch triangle), walked int
 Fitted quantities
 -----------------
 * Sphere: least squares in the radial distance, Σ(|p − c| − R)², by Gauss-Newton from the
-  algebraic fit of :func:`shoulder.landmarks.fit_sphere`; ``fit_rms_mm`` is its rms residual
+  algebraic fit of :func:`shoulder.math.landmarks.fit_sphere`; ``fit_rms_mm`` is its rms residual
   over the patch's vertices, ``sphere_radius_se_m`` its linearised standard error.
 * Axis n: the normal of the rim's total-least-squares plane, pointing from the face toward the
   sphere's centre (out of the face). Anatomical version and inclination are measured on the
   glenoid face's rim (Churchill et al. 2001; Friedman et al. 1992), hence the rim plane.
-* Version and inclination in the conventions of :class:`shoulder.glenoid.GlenoidCap`:
+* Version and inclination in the conventions of :class:`shoulder.joint.glenoid.GlenoidCap`:
   n = (cos i sin v, sin i, cos i cos v) in the ISB frame, + version anteversion, + inclination
   superior tilt; the glenoid frame is G = R_y(v) R_x(−i) with columns e_ap, e_si, n.
 * Height and width: extents of the rim along e_si and e_ap, projected on the rim plane (the
@@ -61,10 +61,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .contact import HertzContact
-from .errors import DataFileError, GeometryError
-from .glenoid import GlenoidCap
-from .landmarks import fit_sphere
+from shoulder import _resources
+from shoulder.errors import DataFileError, GeometryError
+from shoulder.joint.glenoid import GlenoidCap
+from shoulder.joint.hertz import HertzContact
+from shoulder.math.landmarks import fit_sphere
 
 __all__ = [
     "GLENOID_CARTILAGE_THICKNESS_M",
@@ -137,7 +138,7 @@ class GlenoidFit:
     axis : (3,) unit glenoid axis n, normal to the rim plane, out of the face (lateral).
     height_m, width_m : extents of the rim along e_si and e_ap.
     ellipse : GlenoidEllipse of the rim.
-    version_rad, inclination_rad : orientation of n, conventions of :class:`~shoulder.glenoid.GlenoidCap`.
+    version_rad, inclination_rad : orientation of n, conventions of :class:`~shoulder.joint.glenoid.GlenoidCap`.
     fit_rms_mm : rms radial residual of the sphere over the patch's vertices, mm.
     n_vertices : number of articular vertices.
     rim_points_m : (k, 3) the rim's vertices in loop order (counter-clockwise about n).
@@ -175,7 +176,7 @@ class GlenoidFit:
         return float((self.ellipse.centre_m - self.surface_centre_m) @ self.axis)
 
     def to_cap(self, contact: HertzContact | None = None) -> GlenoidCap:
-        """The :class:`~shoulder.glenoid.GlenoidCap` of this rim and orientation on a GH law's sphere.
+        """The :class:`~shoulder.joint.glenoid.GlenoidCap` of this rim and orientation on a GH law's sphere.
 
         The cap keeps the fitted height, width, version and inclination; its sphere is the
         articular (cartilage) surface of the GH law, radius head + clearance, not the bone's
@@ -186,7 +187,7 @@ class GlenoidFit:
         Parameters
         ----------
         contact : HertzContact, optional
-            The GH law; :class:`~shoulder.contact.HertzContact` () (paper 000's) by default.
+            The GH law; :class:`~shoulder.joint.hertz.HertzContact` () (paper 000's) by default.
         """
         contact = HertzContact() if contact is None else contact
         return GlenoidCap.for_contact(
@@ -214,7 +215,7 @@ class GlenoidFit:
         (Friedman et al. 1992). Here that line, from ``point_m`` (3,) in the ISB frame to the
         ellipse's centre, takes the place of ISB z: the axis is expressed in the frame whose z is
         the line and whose y is ISB y made normal to it, and decomposed as in
-        :class:`~shoulder.glenoid.GlenoidCap` (+ version anterior, + inclination superior).
+        :class:`~shoulder.joint.glenoid.GlenoidCap` (+ version anterior, + inclination superior).
         """
         line = self.ellipse.centre_m - np.asarray(point_m, float)
         z = line / np.linalg.norm(line)
@@ -418,7 +419,7 @@ def _fit_ellipse(uv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _glenoid_frame(version: float, inclination: float) -> np.ndarray:
-    """G = R_y(version) R_x(−inclination), :attr:`shoulder.glenoid.GlenoidCap.frame`'s convention."""
+    """G = R_y(version) R_x(−inclination), :attr:`shoulder.joint.glenoid.GlenoidCap.frame`'s convention."""
     cv, sv, ci, si = np.cos(version), np.sin(version), np.cos(inclination), np.sin(inclination)
     return np.array([[cv, -sv * si, sv * ci], [0.0, ci, si], [-sv, -cv * si, cv * ci]])
 
@@ -570,7 +571,6 @@ def fit_bundled_glenoid(model, *, options: GlenoidFitOptions | None = None, mesh
     mesh : path, optional
         Another scapula mesh in the same frame and units.
     """
-    from . import _resources
 
     path = Path(mesh) if mesh is not None else _resources.meshes_dir() / "scapula.stl"
     vertices, faces = read_stl(path)
