@@ -77,7 +77,7 @@ def _alive(pid: int) -> bool:
 @pytest.fixture(scope="module", autouse=True)
 def no_server_left():
     yield
-    V._close_all()
+    V.server._close_all()
     deadline = time.monotonic() + 5.0
     while time.monotonic() < deadline and any(_alive(p) for p in _USED["pids"]):
         time.sleep(0.1)
@@ -141,7 +141,7 @@ def test_sphere_arc_is_a_great_circle():
     r = 0.02
     t1, t2 = np.array([[r, 0.0, 0.0]]), np.array([[0.0, r, 0.0]])
     a = np.array([[r, -0.05, 0.0]])  # arriving at t1 along +y: the arc turns about +z
-    arc = V._arcs("sphere", a, t1, t2, np.array([r]), np.array([True]), 5)[0]
+    arc = V.wrap_arcs("sphere", a, t1, t2, np.array([r]), np.array([True]), 5)[0]
     np.testing.assert_allclose(np.linalg.norm(arc, axis=1), r, rtol=1e-12)
     np.testing.assert_allclose(arc[:, 2], 0.0, atol=1e-15)
     np.testing.assert_allclose(np.arctan2(arc[:, 1], arc[:, 0]), np.pi / 2 * np.arange(1, 6) / 6, atol=1e-12)
@@ -151,7 +151,7 @@ def test_cylinder_arc_is_a_helix_in_the_sense_of_travel():
     r = 0.01
     t1, t2 = np.array([[r, 0.0, 0.0]]), np.array([[0.0, r, 0.03]])
     a = np.array([[r, 0.05, -0.01]])  # arriving along −y: the long way round, clockwise
-    arc = V._arcs("cylinder", a, t1, t2, np.array([r]), np.array([True]), 3)[0]
+    arc = V.wrap_arcs("cylinder", a, t1, t2, np.array([r]), np.array([True]), 3)[0]
     np.testing.assert_allclose(np.hypot(arc[:, 0], arc[:, 1]), r, rtol=1e-12)
     phi = np.unwrap(np.arctan2(arc[:, 1], arc[:, 0]))
     np.testing.assert_allclose(phi, -1.5 * np.pi * np.arange(1, 4) / 4, atol=1e-12)
@@ -161,9 +161,9 @@ def test_cylinder_arc_is_a_helix_in_the_sense_of_travel():
 def test_ellipsoid_arc_lies_on_the_surface_and_unwrapped_rows_collapse():
     radii = np.array([[0.1, 0.2, 0.15]])
     t1, t2 = np.array([[0.1, 0.0, 0.0]]), np.array([[0.0, 0.2, 0.0]])
-    arc = V._arcs("ellipsoid", np.zeros((1, 3)), t1, t2, radii, np.array([True]), 4)[0]
+    arc = V.wrap_arcs("ellipsoid", np.zeros((1, 3)), t1, t2, radii, np.array([True]), 4)[0]
     np.testing.assert_allclose(np.sum((arc / radii) ** 2, axis=1), 1.0, rtol=1e-12)
-    flat = V._arcs("ellipsoid", np.zeros((1, 3)), t1, t1, radii, np.array([False]), 4)[0]
+    flat = V.wrap_arcs("ellipsoid", np.zeros((1, 3)), t1, t1, radii, np.array([False]), 4)[0]
     np.testing.assert_array_equal(flat, np.repeat(t1, 4, axis=0))
 
 
@@ -313,11 +313,53 @@ def test_pressure_cap_is_fixed_to_the_scapula(model, clearance, pressure_scene):
 # Meshcat commands and the HTML export
 
 
-def _decode_html(text: str) -> list[dict]:
+def _decode_page(text: str) -> tuple[dict, bytes]:
+    (payload,) = re.findall(r'start\("([A-Za-z0-9+/=]+)"\)', text)
+    return V.html.decode(payload)
+
+
+def _page_commands(text: str) -> list[dict]:
     import umsgpack
 
-    block = re.search(r"var commands = \[(.*?)\];", text, re.S).group(1)
-    return [umsgpack.unpackb(base64.b64decode(s)) for s in re.findall(r'"([A-Za-z0-9+/=]+)"', block)]
+    manifest, data = _decode_page(text)
+    return [umsgpack.unpackb(V.html.array(data, spec).tobytes()) for spec in manifest["commands"]]
+
+
+def _check_page(text: str, scenes: list) -> None:
+    """The page draws one skeleton (the first scene's objects) and, per scene, its frames (float32, colours to 1/255)."""
+    manifest, data = _decode_page(text)
+    get = lambda spec: V.html.array(data, spec).astype(float)  # noqa: E731
+    commands = _page_commands(text)
+    objects = {c["path"] for c in commands if c["type"] == "set_object"}
+    first = scenes[0]
+    paths = V.scene_paths(first, inset=False)
+    for role, path in paths.items():
+        if role.startswith("bundle/"):
+            b = first.bundles.index(role.removeprefix("bundle/"))
+            assert sum(o.startswith(path + "/") for o in objects) == first.vertices[b].shape[1] - 1, role
+        elif role not in ("arrow", "pressure", "pressure/tiles"):
+            assert path in objects, role
+    assert not any(o.startswith(f"{V.ROOT}/{sc.label}/") for sc in scenes[1:] for o in objects)  # one skeleton
+    assert [L["label"] for L in manifest["laws"]] == [sc.label for sc in scenes]
+    for L, sc in zip(manifest["laws"], scenes):
+        np.testing.assert_allclose(get(L["time_s"]), sc.time_s, rtol=1e-6)
+        np.testing.assert_allclose(get(L["elevation_deg"]), sc.elevation_deg, rtol=1e-6)
+        poses = {path: get(spec).reshape(sc.n_frames, 10) for path, spec in L["poses"]}
+        for name in sc.bones:
+            p = poses[paths[f"bone/{name}"]]
+            np.testing.assert_allclose(p[:, :3], sc.bones[name].position, atol=1e-6)
+            np.testing.assert_allclose(p[:, 3:7], sc.bones[name].quaternion, atol=1e-6)
+        np.testing.assert_allclose(poses[paths["arrow"]][:, 7:], sc.arrow.scale, rtol=1e-6)
+        vertices = get(L["bundles"]["vertices"]).reshape(sc.n_frames, -1, 3)
+        np.testing.assert_allclose(vertices, np.concatenate(sc.vertices, axis=1), atol=1e-6)
+        np.testing.assert_allclose(get(L["bundles"]["colours"]).reshape(sc.colours.shape) / 255, sc.colours, atol=0.5 / 255)
+        c = L["closeup"]
+        np.testing.assert_allclose(get(c["trace_mm"]).reshape(-1, 2), sc.closeup.trace_mm, atol=1e-5)
+        np.testing.assert_allclose(get(c["contact_mm"]).reshape(-1, 2), sc.closeup.contact_mm, atol=1e-5)
+        if sc.pressure is not None:
+            tiles = {path: get(spec).reshape(-1, 3) / 255 for path, spec in L["colours"]}
+            for k in (0, len(sc.pressure.tiles) - 1):
+                np.testing.assert_allclose(tiles[f"{paths['pressure/tiles']}/{k}"], sc.pressure.colours[:, k], atol=0.5 / 255)
 
 
 def _check_scene(commands: list[dict], scenes: list) -> None:
@@ -355,26 +397,33 @@ def _check_scene(commands: list[dict], scenes: list) -> None:
 
 
 def test_scene_commands_hold_every_object_with_its_frames(model, clearance, ideal):
-    scenes = V._scenes(model, clearance, ideal)
+    scenes = V.scenes_of(model, clearance, ideal)
     assert [s.label for s in scenes] == ["clearance", "ideal"]
-    _check_scene(V.scene_commands(scenes), scenes)
-    twice = V._scenes(model, clearance, [clearance])
+    commands = V.scene_commands(scenes)
+    _check_scene(commands, scenes)
+    hidden = [c for c in commands if c["type"] == "set_property" and c["property"] == "visible" and c["value"] is False]
+    assert f"{V.ROOT}/ideal" in {c["path"] for c in hidden}  # toggled (the default): the compared scene starts hidden
+    _check_scene(V.scene_commands(scenes, layout=V.Layout.SIDE_BY_SIDE), scenes)
+    twice = V.scenes_of(model, clearance, [clearance])
     assert [s.label for s in twice] == ["clearance", "clearance_2"]
 
 
-def test_html_export_is_self_contained(model, clearance, ideal, tmp_path):
-    path = V.to_html(model, clearance, tmp_path / "viewer.html", compare=ideal, layout=V.Layout.TOGGLE)
-    text = path.read_text()
-    assert "MeshCat.Viewer" in text and "handle_command_bytearray" in text
-    # Nothing to fetch: no URL to another host (the one w3.org string is XHTML's namespace name, never loaded).
+# The page's only URLs are XML namespace names, which are never fetched.
+NAMESPACES = {"http://www.w3.org/1999/xhtml", "http://www.w3.org/2000/svg"}
+
+
+def _self_contained(text: str) -> None:
     urls = set(re.findall(r"https?://[^\s\"'<>)]+", text))
-    assert urls <= {"http://www.w3.org/1999/xhtml"}, urls
+    assert urls <= NAMESPACES, urls
     assert not re.search(r"<(script|link|img|iframe)[^>]+(src|href)=", text)
-    commands = _decode_html(text)
-    scenes = V._scenes(model, clearance, ideal)
-    _check_scene(commands, scenes)
-    hidden = [c for c in commands if c["type"] == "set_property" and c["property"] == "visible" and c["value"] is False]
-    assert f"{V.ROOT}/ideal" in {c["path"] for c in hidden}  # toggled: the compared scene starts hidden
+
+
+def test_html_export_is_self_contained(model, clearance, ideal, tmp_path):
+    path = V.to_html(model, clearance, tmp_path / "viewer.html", compare=ideal)
+    text = path.read_text()
+    assert "MeshCat.Viewer" in text and "handle_command_bytearray" in text and "DecompressionStream" in text
+    _self_contained(text)
+    _check_page(text, V.scenes_of(model, clearance, ideal))
 
 
 def test_pressure_objects_in_the_scene(model, clearance, ideal, pressure_scene):
@@ -390,37 +439,38 @@ def test_pressure_objects_in_the_scene(model, clearance, ideal, pressure_scene):
     R = pressure_scene.pressure.cap.sphere_radius_m
     np.testing.assert_allclose(marker[".position"].reshape(-1, 3), (1 - V.PRESSURE_LIFT_M / R) * pressure_scene.pressure.marker.position, atol=1e-7)
     # without pressure=True the scene has none of these objects
-    plain = V.scene_commands(V._scenes(model, clearance, ideal))
+    plain = V.scene_commands(V.scenes_of(model, clearance, ideal))
     assert not any("/pressure" in c.get("path", "") for c in plain)
 
 
 def test_html_with_pressure_is_self_contained(model, clearance, ideal, tmp_path):
     path = V.to_html(model, clearance, tmp_path / "pressure.html", compare=ideal, pressure=True, pressure_max_MPa=8.0)
     text = path.read_text()
-    urls = set(re.findall(r"https?://[^\s\"'<>)]+", text))
-    assert urls <= {"http://www.w3.org/1999/xhtml"}, urls
-    assert not re.search(r"<(script|link|img|iframe)[^>]+(src|href)=", text)
+    _self_contained(text)
     assert "glenoid pressure 0" in text and "8 MPa" in text  # the legend's scale
-    scenes = V._scenes(model, clearance, ideal, pressure=True, pressure_max_MPa=8.0)
+    scenes = V.scenes_of(model, clearance, ideal, pressure=True, pressure_max_MPa=8.0)
     assert all(sc.pressure is not None and sc.pressure.pressure_max_MPa == 8.0 for sc in scenes)
-    _check_scene(_decode_html(text), scenes)
+    _check_page(text, scenes)
     plain = V.to_html(model, clearance, tmp_path / "plain.html", compare=ideal).read_text()
     assert "glenoid pressure" not in plain
-    assert len(text) - len(plain) < 2_000_000  # two scenes of 31 frames: the pressure adds well under 1 MB each
+    assert len(text) - len(plain) < 500_000  # two scenes of 31 frames: the pressure adds well under 0.25 MB each
 
 
 def _chromium() -> str:
-    for name in ("chromium", "chromium-browser", "google-chrome"):
-        exe = shutil.which(name)
+    """A headless-capable Chromium: $SHOULDER_CHROMIUM, else the first on the PATH."""
+    import os
+
+    for name in (os.environ.get("SHOULDER_CHROMIUM"), "chromium", "chromium-browser", "google-chrome", "chrome"):
+        exe = name and shutil.which(name)
         if exe:
             return exe
-    pytest.fail(
-        "headless Chromium is needed for the screenshot test and was not found: "
-        "install it (Debian: apt-get install -y chromium), as .ci/run does"
+    pytest.skip(
+        "no Chromium on this machine for the viewer's screenshot test: install it "
+        "(Debian/Ubuntu: apt-get install -y chromium) or point SHOULDER_CHROMIUM at one"
     )
 
 
-def _screenshot(html: Path, png: Path, size=(900, 700), budget_ms=5000, attempts=4, timeout_s=25.0) -> np.ndarray:
+def _screenshot(html: Path, png: Path, size=(900, 700), budget_ms=5000, attempts=4, timeout_s=25.0, query: str = "") -> np.ndarray:
     """A headless Chromium screenshot of ``html``.
 
     Headless Chromium (156, SwiftShader WebGL) hangs in about one start in five on these machines,
@@ -441,7 +491,7 @@ def _screenshot(html: Path, png: Path, size=(900, 700), budget_ms=5000, attempts
                 _chromium(), "--headless", "--no-sandbox", "--no-zygote", "--disable-gpu", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
                 "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run",
                 "--disable-extensions", "--hide-scrollbars", f"--user-data-dir={profile}", f"--window-size={size[0]},{size[1]}",
-                f"--virtual-time-budget={budget_ms}", f"--screenshot={png}", html.as_uri(),
+                f"--virtual-time-budget={budget_ms}", f"--screenshot={png}", html.as_uri() + query,
             ]  # fmt: skip
             proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
             try:
@@ -459,16 +509,49 @@ def _screenshot(html: Path, png: Path, size=(900, 700), budget_ms=5000, attempts
         return np.asarray(im.convert("RGB"), dtype=int)
 
 
-def test_screenshot_shows_the_arm(model, clearance, tmp_path):
-    """Bones are beige (red ≥ blue); meshcat's background is a blue gradient (red < blue) and so are idle muscles."""
-    html = V.to_html(model, clearance, tmp_path / "viewer.html")
-    img = _screenshot(html, tmp_path / "viewer.png")
+SHOT_SIZE = (1200, 800)
+PANE_LEFT_PX = 352  # page.html: the 3-D pane starts right of the close-up's column
+BAR_TOP_PX = 690  # the controls' bar covers the bottom 110 px
+
+
+def test_screenshot_shows_the_shoulder_and_the_closeup(model, clearance, ideal, tmp_path):
+    """The page as a person sees it: the shoulder fills the 3-D view, the glenoid close-up shows its rim, trace and pressure.
+
+    Bones are beige (red > blue); idle muscles blue, the background a light grey (red ≈ green ≈ blue).
+    Set SHOULDER_SAVE_SCREENSHOT=docs/img/viewer.png to keep the picture (docs/viewer.md shows it).
+    """
+    import os
+
+    from PIL import Image
+
+    k = int(np.flatnonzero(V.scene_frames(model, clearance, pressure=True).pressure.has_field)[3])  # a frame with a pressure field
+    html = V.to_html(model, clearance, tmp_path / "viewer.html", compare=ideal, pressure=True)
+    png = tmp_path / "viewer.png"
+    img = _screenshot(html, png, size=SHOT_SIZE, budget_ms=8000, query=f"?frame={k}")
     h, w, _ = img.shape
-    bone = (img[..., 0] > img[..., 2] + 10) & (img[..., 0] > 120)
-    background = bone[int(0.1 * h) : int(0.9 * h), int(0.9 * w) :]  # the right edge: nothing drawn there
-    arm = bone[int(0.15 * h) : int(0.6 * h), : w // 3]  # the abducted arm reaches to the left (front view, right arm)
-    assert background.mean() < 0.001
-    assert arm.mean() > 0.01, f"only {100 * arm.mean():.2f} % of the arm's region shows bone"
+    r, g, b = (img[..., c] for c in range(3))
+    bone = (r > b + 12) & (r > 120) & (r - g < 40)
+    drawn = (img.max(axis=2) - img.min(axis=2)) > 25  # bones, muscles, the glenoid: anything not grey
+    # The 3-D view: the shoulder fills a good part of it, and most of all its middle, where the glenoid is.
+    pane = drawn[:BAR_TOP_PX, PANE_LEFT_PX:]
+    ph, pw = pane.shape
+    middle = bone[ph // 4 : 3 * ph // 4, PANE_LEFT_PX + pw // 4 : PANE_LEFT_PX + 3 * pw // 4]
+    assert pane.mean() > 0.12, f"only {100 * pane.mean():.1f} % of the 3-D view is drawn"
+    assert middle.mean() > 0.15, f"only {100 * middle.mean():.1f} % of the middle of the 3-D view shows bone"
+    # The close-up: a white square at the top left with the dark rim, the pressure colours and the red trace.
+    face = img[40:370, 16:346]
+    fr, fg, fb = (face[..., c] for c in range(3))
+    rim = face.max(axis=2) < 90
+    pressure = (fb > 150) & (fr < 80)  # the low end of the scale, blue to cyan: the cap under load
+    trace = (fr > 150) & (fg < 60) & (fb < 60)
+    assert (face.min(axis=2) > 235).mean() > 0.3, "no close-up panel at the top left"
+    assert rim.sum() > 300, f"the close-up shows no rim ({rim.sum()} dark pixels)"
+    assert pressure.mean() > 0.15, f"the close-up shows no pressure ({100 * pressure.mean():.1f} % of it blue-cyan)"
+    assert trace.sum() > 40, f"the close-up shows no head-centre trace ({trace.sum()} red pixels)"
+    keep = os.environ.get("SHOULDER_SAVE_SCREENSHOT")
+    if keep:
+        with Image.open(png) as im:
+            im.convert("RGB").quantize(colors=128, method=Image.Quantize.MEDIANCUT).save(keep, optimize=True)
 
 
 # ----------------------------------------------------------------------------------------------
