@@ -213,6 +213,91 @@ def test_bad_inputs_say_what_to_do(model, clearance):
         V.scene_frames(skeleton, clearance)
 
 
+def test_elevation_is_the_motions(scene):
+    # the abduction of the tests runs from 13° to 109° of humerothoracic elevation
+    assert scene.elevation_deg[0] == pytest.approx(13.0, abs=1e-6) and scene.elevation_deg[-1] == pytest.approx(109.0, abs=1e-6)
+    assert np.all(np.diff(scene.elevation_deg) > 0)
+
+
+def test_closeup_is_the_glenoid_face_on(model, clearance, ideal, scene):
+    c, cap = scene.closeup, V.default_geometry(clearance).cap
+    G = cap.frame
+    A_s = np.asarray(model.isb_frames["scapula"].rotation)
+    f_isb = clearance.gh_force_body_N @ A_s
+    # the trace: the head centre's translation (scapula ISB, mm) along the cap's anterior and superior axes
+    np.testing.assert_allclose(c.trace_mm, clearance.translation_mm.to_numpy() @ G[:, :2], atol=1e-12)
+    assert c.clearance_mm == pytest.approx(1e3 * clearance.options.contact.clearance_m) and c.magnification == 10.0
+    # the contact point: the reaction's line through O meets the sphere at −R f/|f|; the rest of it is the compression
+    u = -f_isb / np.linalg.norm(f_isb, axis=1, keepdims=True)
+    np.testing.assert_allclose(c.contact_mm, 1e3 * cap.sphere_radius_m * u @ G[:, :2], atol=1e-12)
+    np.testing.assert_allclose(c.force_N, f_isb @ G, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(c.force_N, axis=1), clearance.gh_force_N["magnitude"], rtol=1e-12)
+    # on the cap exactly where the stability analysis says the reaction stays on it
+    np.testing.assert_array_equal(c.on_cap, clearance.stability["on_cap"].to_numpy())
+    # the rim at its true size: the cap's height (superior) and width (anterior) across
+    assert np.ptp(c.rim_mm[:, 1]) == pytest.approx(1e3 * cap.height_m, rel=1e-3)
+    assert np.ptp(c.rim_mm[:, 0]) == pytest.approx(1e3 * cap.width_m, rel=1e-3)
+    assert c.tiles_mm is None  # no pressure asked
+    still = V.scene_frames(model, ideal, max_frames=5).closeup
+    assert still.clearance_mm == 0.0
+    np.testing.assert_allclose(still.trace_mm, 0.0, atol=1e-12)
+
+
+def test_closeup_pressure_is_the_pressure_frames(pressure_scene):
+    c, P = pressure_scene.closeup, pressure_scene.pressure
+    G = P.cap.frame
+    np.testing.assert_allclose(c.tiles_mm, 1e3 * (P.tiles @ G)[..., :2], atol=1e-12)
+    np.testing.assert_array_equal(c.tile_colours, P.colours)
+    on = P.has_field
+    np.testing.assert_allclose(c.centroid_mm[on], 1e3 * (P.centroid[on] @ G)[:, :2], atol=1e-12)
+    assert np.isnan(c.centroid_mm[~on]).all()
+
+
+def test_decimated_bones_keep_their_shape():
+    from shoulder import _resources
+    from shoulder.viewer import meshes as M
+
+    counts = {}
+    for name in ("thorax_ribs", "thorax_spine", "scapula", "humerus"):
+        path = _resources.meshes_dir() / f"{name}.stl"
+        whole = M.weld(M.read_stl(path))
+        shown, n_file = M.display_mesh(path, name)
+        counts[name] = (n_file, shown.n_faces)
+        cell = M.DISPLAY_CELL_M.get(name)
+        if cell is None:
+            assert shown.n_faces == whole.n_faces  # the shoulder's own bones are kept whole
+            continue
+        assert shown.n_faces < 0.65 * n_file
+        # every shown vertex is the mean of original vertices in one cell: within a cell's diagonal of one of them
+        from scipy.spatial import cKDTree
+
+        dist, _ = cKDTree(whole.vertices).query(shown.vertices)
+        assert dist.max() < np.sqrt(3) * cell
+        np.testing.assert_allclose(shown.vertices.min(axis=0), whole.vertices.min(axis=0), atol=cell)
+        np.testing.assert_allclose(shown.vertices.max(axis=0), whole.vertices.max(axis=0), atol=cell)
+        area = lambda m: 0.5 * np.linalg.norm(np.cross(*(m.vertices[m.faces[:, k]] - m.vertices[m.faces[:, 0]] for k in (1, 2))), axis=1).sum()  # noqa: E731
+        assert area(shown) == pytest.approx(area(whole), rel=0.25)  # thin ribs lose some area, never most of it
+        np.testing.assert_allclose(np.linalg.norm(shown.normals, axis=1), 1.0, atol=1e-9)
+    assert counts == {"thorax_ribs": (5442, 3333), "thorax_spine": (10738, 3110), "scapula": (1536, 1536), "humerus": (674, 674)}
+
+
+def test_cluster_decimate_of_a_cube():
+    from shoulder.viewer import meshes as M
+
+    # a cube of 1 m split into 2 triangles per face: a 2 m cell merges it into one vertex, a 0.1 m cell keeps it
+    corners = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float)
+    faces = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1], [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    cube = M.weld(corners[faces])
+    assert cube.n_faces == 12 and len(cube.vertices) == 8
+    assert M.cluster_decimate(cube, 0.1).n_faces == 12
+    assert M.cluster_decimate(cube, 2.0).n_faces == 0
+    # area-weighted normals, unit, out of the cube into each corner's octant (their tilt depends on the triangulation)
+    np.testing.assert_allclose(np.linalg.norm(cube.normals, axis=1), 1.0, atol=1e-12)
+    np.testing.assert_array_equal(np.sign(cube.normals), np.sign(cube.vertices - 0.5))
+    with pytest.raises(ValueError, match="cell_m"):
+        M.cluster_decimate(cube, 0.0)
+
+
 # ----------------------------------------------------------------------------------------------
 # Contact pressure on the glenoid (pure)
 
@@ -456,6 +541,21 @@ def test_html_with_pressure_is_self_contained(model, clearance, ideal, tmp_path)
     assert len(text) - len(plain) < 500_000  # two scenes of 31 frames: the pressure adds well under 0.25 MB each
 
 
+def test_default_abduction_page_is_at_most_6_MB(model, tmp_path):
+    """The page `make demo` writes: both laws of the 100 Hz abduction at 120 frames, with the pressure (17 MB before)."""
+    from shoulder.studies import abduction
+
+    study = abduction(model=model)
+    path = V.write_page(model, {"clearance": study.clearance, "ideal": study.ideal}, tmp_path / "viewer.html", pressure=True)
+    size = path.stat().st_size
+    assert size < 6e6, f"{size / 1e6:.2f} MB"
+    manifest, _ = _decode_page(path.read_text())
+    assert [L["label"] for L in manifest["laws"]] == ["clearance", "ideal"]
+    assert manifest["faces"]["thorax_spine"] == [10738, 3110]
+    with pytest.raises(ValueError, match="one skeleton"):
+        V.html.payload([V.scene_frames(model, study.ideal, max_frames=3), V.scene_frames(model, study.clearance, max_frames=3, pressure=True)])
+
+
 def _chromium() -> str:
     """A headless-capable Chromium: $SHOULDER_CHROMIUM, else the first on the PATH."""
     import os
@@ -470,19 +570,17 @@ def _chromium() -> str:
     )
 
 
-def _screenshot(html: Path, png: Path, size=(900, 700), budget_ms=5000, attempts=4, timeout_s=25.0, query: str = "") -> np.ndarray:
-    """A headless Chromium screenshot of ``html``.
+def _headless(url: str, mode: list[str], done, size=(900, 700), budget_ms=5000, attempts=4, timeout_s=25.0) -> str:
+    """Run headless Chromium on ``url`` with ``mode`` (``--screenshot=...`` or ``--dump-dom``); its stdout.
 
-    Headless Chromium (156, SwiftShader WebGL) hangs in about one start in five on these machines,
+    Headless Chromium (SwiftShader WebGL) hangs in about one start in five on these machines,
     whatever the page and flags (measured: 2 of 6 runs with the default flags, 2 of 10 with
     --no-zygote; a successful run takes 4-8 s). So each attempt runs in its own process group,
-    killed whole after ``timeout_s``, and up to ``attempts`` are made: a spurious failure is then
-    about 0.2⁴ = 0.2 % likely, while a page that never renders still fails the test.
+    killed whole after ``timeout_s``, and up to ``attempts`` are made until ``done(stdout)``: a
+    spurious failure is then about 0.2⁴ = 0.2 % likely, while a page that never renders still fails.
     """
     import os
     import signal
-
-    from PIL import Image
 
     errors = []
     for _ in range(attempts):
@@ -491,22 +589,35 @@ def _screenshot(html: Path, png: Path, size=(900, 700), budget_ms=5000, attempts
                 _chromium(), "--headless", "--no-sandbox", "--no-zygote", "--disable-gpu", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
                 "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run",
                 "--disable-extensions", "--hide-scrollbars", f"--user-data-dir={profile}", f"--window-size={size[0]},{size[1]}",
-                f"--virtual-time-budget={budget_ms}", f"--screenshot={png}", html.as_uri() + query,
+                f"--virtual-time-budget={budget_ms}", *mode, url,
             ]  # fmt: skip
-            proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+            proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
             try:
-                _, err = proc.communicate(timeout=timeout_s)
+                out, err = proc.communicate(timeout=timeout_s)
             except subprocess.TimeoutExpired:
                 os.killpg(proc.pid, signal.SIGKILL)
                 proc.communicate()
                 errors.append(f"timed out after {timeout_s:g} s")
                 continue
-            if png.is_file():
-                break
+            if done(out.decode()):
+                return out.decode()
             errors.append(f"exit {proc.returncode}: {err.decode()[-500:]}")
-    assert png.is_file(), f"Chromium wrote no screenshot in {attempts} attempts: {errors}"
+    raise AssertionError(f"headless Chromium did not finish in {attempts} attempts: {errors}")
+
+
+def _screenshot(html: Path, png: Path, size=(900, 700), budget_ms=5000, query: str = "") -> np.ndarray:
+    """A headless Chromium screenshot of ``html`` (with the URL query ``query``), as an (h, w, 3) int array."""
+    from PIL import Image
+
+    png.unlink(missing_ok=True)
+    _headless(html.as_uri() + query, [f"--screenshot={png}"], lambda out: png.is_file(), size=size, budget_ms=budget_ms)
     with Image.open(png) as im:
         return np.asarray(im.convert("RGB"), dtype=int)
+
+
+def _page_dom(html: Path, query: str = "", budget_ms=5000) -> str:
+    """The page's DOM after its scripts ran (``data-ready`` set on the body once the scene is shown)."""
+    return _headless(html.as_uri() + query, ["--dump-dom"], lambda out: 'data-ready="1"' in out, size=SHOT_SIZE, budget_ms=budget_ms)
 
 
 SHOT_SIZE = (1200, 800)
@@ -551,7 +662,26 @@ def test_screenshot_shows_the_shoulder_and_the_closeup(model, clearance, ideal, 
     keep = os.environ.get("SHOULDER_SAVE_SCREENSHOT")
     if keep:
         with Image.open(png) as im:
-            im.convert("RGB").quantize(colors=128, method=Image.Quantize.MEDIANCUT).save(keep, optimize=True)
+            im.convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT).save(keep, optimize=True)
+
+
+def test_page_player_shows_the_chosen_frame_and_law(model, clearance, ideal, tmp_path):
+    """The page's own JavaScript, run by Chromium: the readout, the close-up's caption and the law switch."""
+    import html as htmllib
+
+    html = V.to_html(model, clearance, tmp_path / "viewer.html", compare=ideal)
+    scenes = V.scenes_of(model, clearance, ideal)
+    k = 25
+    text = lambda dom, id: htmllib.unescape(re.search(f'id="{id}"[^>]*>([^<]*)<', dom).group(1))  # noqa: E731
+    for sc, law in zip(scenes, ("clearance", "ideal")):
+        dom = _page_dom(html, f"?frame={k}&law={law}")
+        assert text(dom, "readout") == f"t = {sc.time_s[k]:.2f} s · elevation {sc.elevation_deg[k]:.1f}° · frame {k + 1}/{sc.n_frames}"
+        caption = text(dom, "closeup-caption")
+        f = np.linalg.norm(sc.closeup.force_N[k])
+        d = np.linalg.norm(sc.closeup.trace_mm[k])
+        assert caption.startswith(f"GH force {f:.0f} N (compression {sc.closeup.force_N[k, 2]:.0f} N")
+        assert f"head centre {d:.2f} mm from the glenoid centre" in caption
+    assert "head centre 0.00 mm" in caption  # the ideal joint's head stays at the glenoid centre
 
 
 # ----------------------------------------------------------------------------------------------

@@ -48,14 +48,25 @@ def read_stl(path) -> np.ndarray:
 
 
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area-weighted vertex normals (nv, 3) of an indexed mesh, unit (zero for a vertex of no face)."""
+    """Area-weighted vertex normals (nv, 3) of an indexed mesh, unit.
+
+    Where the faces' normals cancel (a fold left by decimation), a vertex takes the normal of one
+    of its faces; where those are degenerate too, +z. Unit everywhere, so no vertex shades black.
+    """
     p = vertices[faces]
     n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])  # twice the area, along the face normal
     out = np.zeros_like(vertices)
     for k in range(3):
         np.add.at(out, faces[:, k], n)
-    norm = np.linalg.norm(out, axis=1, keepdims=True)
-    return np.where(norm > 0, out / np.maximum(norm, 1e-300), 0.0)
+    norm = np.linalg.norm(out, axis=1)
+    fallback = np.tile((0.0, 0.0, 1.0), (len(vertices), 1))
+    area = np.linalg.norm(n, axis=1)
+    good = area > 0
+    for k in range(3):
+        fallback[faces[good, k]] = n[good] / area[good, None]
+    bad = norm <= 1e-12 * max(float(norm.max(initial=0.0)), 1e-300)
+    out[bad] = fallback[bad]
+    return out / np.linalg.norm(out, axis=1, keepdims=True)
 
 
 def _indexed(vertices: np.ndarray, faces: np.ndarray) -> TriangleMesh:

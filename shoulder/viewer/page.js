@@ -67,7 +67,7 @@ class Closeup {
     // The scale bar: 10 mm of glenoid, which is 10/m mm of head travel on the magnified trace.
     svg("line", { x1: -24, y1: 24, x2: -14, y2: 24, class: "scalebar" }, root);
     svg("text", { x: -24, y: 22.6, class: "label" }, root).textContent = `10 mm · head path ×${this.m}: ${(10 / this.m).toPrecision(2)} mm`;
-    svg("text", { x: 13.5, y: 1.2, class: "label" }, root).textContent = "ant →";
+    svg("text", { x: 18.2, y: -0.6, class: "label" }, root).textContent = "ant →";
     svg("text", { x: -2.5, y: -22.5, class: "label" }, root).textContent = "↑ sup";
   }
 
