@@ -222,11 +222,15 @@ def to_html(
     return path
 
 
-def write_page(model, results: dict | Sequence, path, **options) -> Path:
-    """The page of several results on one model: ``results`` a mapping of name to Results (or a sequence).
+def write_page(model, results, path, **options) -> Path:
+    """The page of one or several results on one model.
 
-    The first is the scene the page opens on; the others are switched to. Options as :func:`to_html`.
+    ``results`` one Results, a sequence of them or a mapping of name to Results (one per GH law): the
+    first is the scene the page opens on, the others are a switch away (each named by its law).
+    Options as :func:`to_html`.
     """
+    if hasattr(results, "gh"):
+        results = [results]
     named = list(results.values()) if isinstance(results, dict) else list(results)
     if not named:
         raise ValueError("write_page needs at least one Results")
