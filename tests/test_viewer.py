@@ -565,7 +565,7 @@ def _chromium() -> str:
         if exe:
             return exe
     pytest.skip(
-        "no Chromium on this machine for the viewer's screenshot test: install it "
+        "no Chromium on this machine for the viewer's browser tests: install it "
         "(Debian/Ubuntu: apt-get install -y chromium) or point SHOULDER_CHROMIUM at one"
     )
 
