@@ -62,10 +62,12 @@ from pathlib import Path
 import numpy as np
 
 from shoulder import _resources
-from shoulder.errors import DataFileError, GeometryError
+from shoulder.errors import GeometryError
 from shoulder.joint.glenoid import GlenoidCap
 from shoulder.joint.hertz import HertzContact
 from shoulder.math.landmarks import fit_sphere
+from shoulder.math.meshes import index_triangles
+from shoulder.math.meshes import read_stl as read_triangles
 
 __all__ = [
     "GLENOID_CARTILAGE_THICKNESS_M",
@@ -253,17 +255,7 @@ def read_stl(path) -> tuple[np.ndarray, np.ndarray]:
     The units are the file's (metres for the bundled meshes). Corners with identical
     coordinates become one vertex, so that triangles share edges.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise DataFileError(f"{path}: mesh file not found")
-    raw = path.read_bytes()
-    n = int(np.frombuffer(raw[80:84], "<u4")[0]) if len(raw) >= 84 else -1
-    if n <= 0 or len(raw) != 84 + 50 * n:
-        raise DataFileError(f"{path}: not a binary STL file ({len(raw)} bytes); write it as binary STL")
-    rec = np.frombuffer(raw[84:], dtype=[("n", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")], count=n)
-    corners = rec["v"].reshape(-1, 3).astype(float)
-    vertices, inverse = np.unique(corners, axis=0, return_inverse=True)
-    return vertices, inverse.reshape(-1, 3)
+    return index_triangles(read_triangles(path))
 
 
 def _mesh_arrays(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
