@@ -41,3 +41,10 @@ class InfeasibleFrame(ShoulderError, RuntimeError):
 
 class SolverError(ShoulderError, RuntimeError):
     """The QP solver failed on a frame that is not shown to be infeasible (names the frame and the status)."""
+
+
+class NativeFallbackWarning(UserWarning):
+    """The compiled kernels cannot be built or loaded, so their numpy twins run (same results, slower).
+
+    Issued once per process, by :func:`shoulder.native.available`; the message gives the reason and what to install.
+    """

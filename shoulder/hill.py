@@ -49,8 +49,8 @@ References
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
-from functools import cached_property
 
 import numpy as np
 
@@ -327,20 +327,35 @@ class HillParameters:
         """nb, the number of bundles."""
         return self.max_isometric_force_N.size
 
-    def __getstate__(self):
-        # Not the compiled kernel: its pointers are this process's (it is made again on first use).
-        return {k: v for k, v in self.__dict__.items() if k != "_kernel"}
 
-    @cached_property
-    def _kernel(self):
-        """The compiled :func:`force_parts` of these parameters (``shoulder.native.HillKernel``), made once."""
-        from .native import HillKernel
+_KERNELS: dict[int, object] = {}  # id(HillParameters) -> its shoulder.native.HillKernel, while the parameters live
 
-        fibre_scale = self.optimal_fibre_length_m * np.cos(self.pennation_rad)
-        constants = (ACTIVE_WIDTH, _ACTIVE_CLIP, FV_CONCENTRIC_CURVATURE, FV_ECCENTRIC_PLATEAU, FV_TOE_FROM, _FV_TOE_ZERO,
-                     _FV_TOE_GAIN, _FV_ECC_C, _PE_S, _PE_DEN, _PE_X_LIN)  # the order of SH_HILL_* in shoulder/csrc/shoulder.h
-        return HillKernel(fibre_scale, self.max_contraction_velocity_L0_per_s * fibre_scale,
-                          self.max_isometric_force_N * np.cos(self.pennation_rad), self.tendon_slack_length_m, constants)
+
+def _hill_kernel(params: HillParameters):
+    """The compiled :func:`force_parts` of these parameters (``shoulder.native.HillKernel``), made once; None
+    when the compiled kernels are not available (:func:`shoulder.native.available`).
+
+    Kept here, keyed by the parameters' identity and dropped with them, not on the frozen dataclass:
+    the parameters stay plain data (picklable, comparable), and a copy or a forked worker makes its own.
+    """
+    kernel = _KERNELS.get(id(params))
+    if kernel is None:
+        from . import native
+
+        if not native.available():
+            return None
+        fibre_scale = params.optimal_fibre_length_m * np.cos(params.pennation_rad)
+        constants = native.hill_constants(
+            ACTIVE_WIDTH=ACTIVE_WIDTH, ACTIVE_CLIP=_ACTIVE_CLIP, FV_CURVATURE=FV_CONCENTRIC_CURVATURE,
+            FV_PLATEAU=FV_ECCENTRIC_PLATEAU, FV_TOE_FROM=FV_TOE_FROM, FV_TOE_ZERO=_FV_TOE_ZERO, FV_TOE_GAIN=_FV_TOE_GAIN,
+            FV_ECC_C=_FV_ECC_C, PE_S=_PE_S, PE_DEN=_PE_DEN, PE_X_LIN=_PE_X_LIN,
+        )  # fmt: skip
+        kernel = _KERNELS[id(params)] = native.HillKernel(
+            fibre_scale, params.max_contraction_velocity_L0_per_s * fibre_scale,
+            params.max_isometric_force_N * np.cos(params.pennation_rad), params.tendon_slack_length_m, constants,
+        )  # fmt: skip
+        weakref.finalize(params, _KERNELS.pop, id(params), None)
+    return kernel
 
 
 def _kinematics(params, length_m, velocity_m_s):
@@ -438,7 +453,8 @@ def force_parts(params, length_m, velocity_m_s):
         and length_m.shape[-1:] == params.max_isometric_force_N.shape
         and length_m.dtype == velocity_m_s.dtype == np.float64
     ):
-        forces = params._kernel(length_m, velocity_m_s)  # None for a non-finite entry: the checks below name it
+        kernel = _hill_kernel(params)
+        forces = None if kernel is None else kernel(length_m, velocity_m_s)  # None for a non-finite entry: the checks below name it
         if forces is not None:
             return forces
     return _force_parts_curves(params, length_m, velocity_m_s)

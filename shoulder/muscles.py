@@ -21,7 +21,8 @@ bodies. R (nb × nv) is then one contraction of those 6-vectors with the six
 bodies' Jacobians, and L̇ = R v.
 
 Evaluation is one call of the compiled kernel per pose (:mod:`shoulder.native`):
-every world point, wrap, tangent point, length and force line of every bundle.
+every world point, wrap, tangent point, length and force line of every bundle (or, when the
+kernels are not available, :func:`shoulder.native.available`, its numpy twin below).
 ``_evaluate``/``_reference_evaluate`` are the same computation in numpy, array code
 over all bundles with one call per obstacle type: the reference the tests compare
 the kernel with.
@@ -375,18 +376,42 @@ def _reference_evaluate(model, data, q, *, lines: bool):
     R_b, t_b, _ = _body_placements(model, data, q, jacobians=False)
     P, seg_len, parts, tangents, wraps, inside = _evaluate(ms, R_b, t_b, data.wrap_state)
     length = np.bincount(ms.segment_bundle, weights=seg_len, minlength=ms.n_bundles)
-    W = None
-    if lines:
-        a, b, body_a, body_b, bundle, keep = parts
-        a, b, body_a, body_b, bundle = a[keep], b[keep], body_a[keep], body_b[keep], bundle[keep]
-        d = b - a
-        norm = np.linalg.norm(d, axis=1)
-        u = np.divide(d, norm[:, None], out=np.zeros_like(d), where=norm[:, None] > 1e-12)
-        # Line coordinates of a unit force along each part, at its end (+) and at its start (−).
-        W = np.zeros((ms.n_bundles, len(ms.bodies), 6))
-        np.add.at(W, (bundle, body_b), np.concatenate([u, np.cross(b, u)], axis=1))
-        np.add.at(W, (bundle, body_a), -np.concatenate([u, np.cross(a, u)], axis=1))
-    return length, P, seg_len, tangents, wraps, inside, W
+    return length, P, seg_len, tangents, wraps, inside, _force_lines(ms, parts) if lines else None
+
+
+def _force_lines(ms: MuscleSet, parts) -> np.ndarray:
+    """W (nb, nbody, 6) from the straight parts of :func:`_evaluate` (see :func:`line_coordinates`)."""
+    a, b, body_a, body_b, bundle, keep = parts
+    a, b, body_a, body_b, bundle = a[keep], b[keep], body_a[keep], body_b[keep], bundle[keep]
+    d = b - a
+    norm = np.linalg.norm(d, axis=1)
+    u = np.divide(d, norm[:, None], out=np.zeros_like(d), where=norm[:, None] > 1e-12)
+    # Line coordinates of a unit force along each part, at its end (+) and at its start (−).
+    W = np.zeros((ms.n_bundles, len(ms.bodies), 6))
+    np.add.at(W, (bundle, body_b), np.concatenate([u, np.cross(b, u)], axis=1))
+    np.add.at(W, (bundle, body_a), -np.concatenate([u, np.cross(a, u)], axis=1))
+    return W
+
+
+class _ReferencePaths:
+    """The numpy twin of ``shoulder.native.PathWorkspace``, with the same buffers, filled by :func:`_evaluate`
+    from the placements in ``body_H``: what a workspace holds when the compiled kernels are not available."""
+
+    def __init__(self, ms: MuscleSet):
+        self.muscle_set = ms
+        self.body_H = np.zeros((len(ms.bodies), 4, 4))
+        self.warm = {}  # the ellipsoid's warm start
+        self.W = np.zeros((ms.n_bundles, len(ms.bodies), 6))
+
+    def evaluate(self, *, lines: bool) -> int:
+        """All paths at the placements in ``body_H``; with ``lines`` also W. Returns 0 (the reference has no failed rows)."""
+        ms, H = self.muscle_set, self.body_H
+        P, seg_len, parts, self.tangents, self.wraps, self.inside = _evaluate(ms, H[:, :3, :3], H[:, :3, 3], self.warm)
+        self.points, self.segment_length = P, seg_len
+        self.length = np.bincount(ms.segment_bundle, weights=seg_len, minlength=ms.n_bundles)
+        if lines:
+            self.W = _force_lines(ms, parts)
+        return 0
 
 
 @per_model
@@ -398,13 +423,13 @@ def _kernel(ms: MuscleSet):
 
 
 def _paths_workspace(model, data):
-    """The compiled paths' buffers of this workspace (made on first use)."""
+    """The compiled paths' buffers of this workspace (made on first use; their numpy twin without the kernels)."""
     ms = _require_muscles(model, data)
     ws = data.paths
     if ws is None or ws.muscle_set is not ms:
-        from .native import PathWorkspace
+        from . import native
 
-        ws = data.paths = PathWorkspace(_kernel(ms))
+        ws = data.paths = native.PathWorkspace(_kernel(ms)) if native.available() else _ReferencePaths(ms)
         ws.muscle_set = ms
         ws.joints = model.body_joint_ids
         ws.support = model.body_support_mask

@@ -41,6 +41,7 @@ Newton, with the same constants and stopping rules as the numpy functions here. 
 readable reference; ``_reference_contact_pressure`` runs it whole, and the tests require the two to
 agree (the same outcome, error message and iteration count, the head position to rounding; see
 ``tests/test_native_pressure.py``, and docs/stability_and_pressure.md, "Speed", for the times).
+Without the compiled kernels (:func:`shoulder.native.available`), the reference runs instead.
 
 References
 ----------
@@ -283,6 +284,13 @@ def _evaluate(mesh: CapMesh, layers: CartilageLayers, head_radius_m: float, H: n
 # The compiled kernels (shoulder/csrc/pressure.c): the same computations as _evaluate, _newton and _record
 
 
+def _kernels() -> bool:
+    """Whether the compiled kernels run (else the numpy reference does: :func:`shoulder.native.available`)."""
+    from . import native
+
+    return native.available()
+
+
 @dataclass(frozen=True, eq=False)
 class _Compiled:
     """What the kernels need of a mesh: its nodes laid out for them, and the cap's frame G."""
@@ -432,7 +440,7 @@ def contact_pressure(
         When the force points outside the cap (the head would leave the glenoid) or the
         match needs more than 90 % strain.
     """
-    return _contact_pressure(mesh, layers, head_radius_m, displacement_m, force_N, tolerance, max_iterations, compiled=True)
+    return _contact_pressure(mesh, layers, head_radius_m, displacement_m, force_N, tolerance, max_iterations, compiled=_kernels())
 
 
 def _reference_contact_pressure(
@@ -587,8 +595,9 @@ def _pressure_rows(geometry, forces, layers, mesh, *, label=None, off_cap=OffCap
     if not mesh.cap.sphere_radius_m - head_radius_m > 0:
         regular[:] = False
     slot = (np.cumsum(regular) - 1).tolist()
+    compiled = _kernels()
     if regular.any():
-        matcher = _matcher(mesh, layers, head_radius_m, _TOLERANCE, _MAX_ITERATIONS)
+        matcher = _matcher(mesh, layers, head_radius_m, _TOLERANCE, _MAX_ITERATIONS) if compiled else None
         F_regular = forces[regular]
         on_geometry_cap = stability(geometry.cap, F_regular)
         on_mesh_cap = on_geometry_cap if mesh.cap == geometry.cap else stability(mesh.cap, F_regular)
@@ -602,7 +611,10 @@ def _pressure_rows(geometry, forces, layers, mesh, *, label=None, off_cap=OffCap
             ratio = ratios[j]
             if inside[j]:
                 try:
-                    res = _match_compiled(mesh, layers, head_radius_m, F, _TOLERANCE, _MAX_ITERATIONS, matcher)
+                    if compiled:
+                        res = _match_compiled(mesh, layers, head_radius_m, F, _TOLERANCE, _MAX_ITERATIONS, matcher)
+                    else:
+                        res = _reference_contact_pressure(mesh, layers, head_radius_m=head_radius_m, force_N=F)
                 except GeometryError as err:
                     failure = str(err)
             else:

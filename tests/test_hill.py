@@ -10,6 +10,7 @@ is only O(h); the joins get their own C¹ tests.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -371,7 +372,7 @@ def test_compiled_force_parts_equal_the_curve_functions(shape):
         v_norm = spread * rng.standard_normal(shape)
         L = p.tendon_slack_length_m + scale * l_norm
         V = p.max_contraction_velocity_L0_per_s * scale * v_norm
-        compiled = p._kernel(L, V)  # (the kernel itself: force_parts would fall back to the curves on None)
+        compiled = hill._hill_kernel(p)(L, V)  # (the kernel itself: force_parts would fall back to the curves on None)
         assert compiled is not None and all(f.shape == shape for f in compiled)
         for f, g in zip(force_parts(p, L, V), compiled):
             np.testing.assert_array_equal(f, g)  # float arrays go to the kernel
@@ -386,25 +387,32 @@ def test_compiled_force_parts_equal_the_curve_functions(shape):
     for v_norm in (np.array([hill.FV_TOE_FROM, -0.9, -0.5, 0.0, 0.0, 0.4, 50.0, 0.0, 1e-12]),
                    np.array([-2.0, hill._FV_TOE_ZERO, -1.0, -0.99, hill.FV_TOE_FROM - 1e-9, 0.0, 0.1, 0.2, 0.3])):
         L, V = 0.05 + s1 * l_norm, 10.0 * s1 * v_norm
-        active, passive = p1._kernel(L, V)
+        active, passive = hill._hill_kernel(p1)(L, V)
         _agree((active, passive), hill._force_parts_curves(p1, L.tolist(), V.tolist()), p1.max_isometric_force_N)
     assert active[1] == 0.0 and passive[:4].tolist() == [0.0] * 4  # on the toe's zero; no passive force up to L̃ = 1
 
 
 def test_compiled_force_parts_survive_pickling():
-    """Pickled Hill parameters leave their kernel behind (its pointers are this process's) and make it again."""
+    """The kernel is not part of the Hill parameters (its pointers are this process's): a pickled copy is plain
+    data, makes its own kernel, gives the same forces, and the cache lets go of a kernel with its parameters."""
+    import gc
     import pickle
 
     p = params_example()
     L, V = p.tendon_slack_length_m + 0.9 * p.optimal_fibre_length_m, np.full(3, 0.01)
     before = force_parts(p, L, V)
-    assert "_kernel" in vars(p)
+    assert hill._hill_kernel(p) is hill._hill_kernel(p)  # made once
+    assert set(vars(p)) == {f.name for f in dataclasses.fields(p)}  # no hidden state on the frozen dataclass
     again = pickle.loads(pickle.dumps(p))
-    assert "_kernel" not in vars(again)
+    assert hill._hill_kernel(again) is not hill._hill_kernel(p)
     for a, b in zip(force_parts(again, L, V), before):
         np.testing.assert_array_equal(a, b)
     with pytest.raises(ValueError, match="need one shape"):
-        p._kernel(np.tile(L, (2, 1)), V)  # the kernel itself checks shapes: it must not read past V
+        hill._hill_kernel(p)(np.tile(L, (2, 1)), V)  # the kernel itself checks shapes: it must not read past V
+    key = id(again)
+    del again
+    gc.collect()
+    assert key not in hill._KERNELS
 
 
 def test_compiled_force_parts_still_reject_non_finite_arrays():

@@ -32,9 +32,9 @@ def test_wheel_carries_the_model_files(tmp_path):
         meshes = sorted(p.name for p in r.meshes_dir().glob("*.stl"))
         assert meshes == ["clavicle.stl", "humerus.stl", "radius.stl", "scapula.stl", "thorax_ribs.stl", "thorax_spine.stl", "ulna.stl"], meshes
         import shoulder.native as native
-        lib = native._locate()  # the compiled kernels came with the wheel: nothing is built at run time
-        assert lib.parent == Path(r"{site}") / "shoulder", lib
-        assert native.library().sh_source_hash().decode() in lib.name
+        lib, bindings = native._locate()  # the compiled kernels came with the wheel: nothing is built at run time
+        assert lib.parent == bindings.parent == Path(r"{site}") / "shoulder", (lib, bindings)
+        assert native.available() and native.library_hash() in lib.name
         m = shoulder.load_model()
         assert (m.nq, m.nv) == (17, 14)
         print("ok", m.urdf_path)

@@ -49,8 +49,9 @@ def test_missing_compiler_says_what_to_install(monkeypatch):
 
 
 def test_loaded_library_matches_the_sources():
-    lib = native.library()
-    assert lib.sh_source_hash().decode() == _build_native.source_hash()
+    assert native.available()
+    assert native.library_hash() == _build_native.source_hash()
+    assert native._STATE.path.name == _build_native.library_name(_build_native.source_hash())
 
 
 # ----------------------------------------------------------------------------- paths

@@ -8,7 +8,6 @@ and, before convergence, iterate by iterate.
 
 from __future__ import annotations
 
-import ctypes
 import math
 from concurrent.futures import ThreadPoolExecutor
 
@@ -69,7 +68,7 @@ def _raw_call(p, s, radii, *, tol=1e-10, max_iter=40, n_nodes=9):
     z = np.full((n, n_nodes), np.nan)
     hinv = np.full((n, n_nodes, n_nodes), np.nan)
     out = [np.empty(n), np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n, np.uint8), np.empty(n, np.uint8)]
-    ptr = lambda x: x.ctypes.data_as(ctypes.c_void_p)  # noqa: E731
+    ptr = native._ptr
     failed = native.library().sh_wrap_ellipsoid(
         n, ptr(p), ptr(s), ptr(a), tol, ref.SURFACE_TOL, n_nodes, max_iter, ptr(z), ptr(hinv), *map(ptr, out)
     )
@@ -148,7 +147,7 @@ def test_batch_equals_single_rows_exactly(rng):
 
 
 def test_concurrent_calls_give_the_serial_results(rng):
-    """No shared mutable state: calls from several threads at once (ctypes drops the GIL) change nothing."""
+    """No shared mutable state: calls from several threads at once (cffi releases the GIL during a call) change nothing."""
     p, s = _cords(rng, 64)
     chunks = [slice(i, i + 8) for i in range(0, 64, 8)]
     serial = [native.wrap_ellipsoid(p[c], s[c], THORAX) for c in chunks]

@@ -272,8 +272,11 @@ def _reference_rows(geometry, forces, layers, mesh, label, off_cap):
 
 
 def _assert_same_table(table, expected):
-    for column in ("force_N", "stability_ratio", "on_cap", "carried", "edge_loaded"):
+    for column in ("force_N", "on_cap", "carried", "edge_loaded"):
         np.testing.assert_array_equal(table[column].to_numpy(), expected[column].to_numpy(), err_msg=column)
+    # The table computes the stability of all frames at once, the reference frame by frame: the same formula, whose
+    # vectorised numpy loops may round differently by an ulp or two (7e-16 relative seen on this machine).
+    np.testing.assert_allclose(table["stability_ratio"], expected["stability_ratio"], rtol=1e-14, atol=0)
     rest = [c for c in table.columns if c != "force_error_pct"]
     np.testing.assert_allclose(table[rest].to_numpy(float), expected[rest].to_numpy(float), rtol=1e-10, atol=1e-12)
     # the residual of the match, |Σ p A (−u) − F| / |F| ≈ 1e-8: the force sums agree to 1e-13 of |F|

@@ -4,7 +4,8 @@
  * shoulder/muscles.py, shoulder/hill.py and shoulder/pressure.py, with the same algorithms, conventions
  * and results (to rounding for the closed forms, to the Newton tolerance for the
  * ellipsoid, to rounding for the pressure and its force match). The
- * Python side (shoulder/native.py) builds this library, loads it with ctypes and
+ * Python side (shoulder/native.py) builds this library, loads it with cffi (whose ABI mode
+ * reads these declarations: this header is the one statement of the interface) and
  * tests every kernel against its reference.
  *
  * Conventions: arrays are C-contiguous doubles (int64 for indices, uint8 for
