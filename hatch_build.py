@@ -1,4 +1,10 @@
-"""Hatchling build hook: compile shoulder's C kernels into the wheel (see shoulder/_build_native.py)."""
+"""Hatchling build hook: compile shoulder's C kernels into the wheel (see shoulder/_build_native.py).
+
+The library does not use the Python C API (cffi's ABI mode loads it), so a wheel with it is tagged
+``py3-none-<platform>``. Without a C compiler the build does not fail: it warns and makes a pure wheel,
+whose kernels run as their numpy twins (``shoulder.native.available()`` is then False, with one warning),
+or are built on first use once a compiler is installed.
+"""
 
 from __future__ import annotations
 
@@ -23,14 +29,23 @@ class CustomBuildHook(BuildHookInterface):
         if self.target_name != "wheel":
             return
         native = _builder()
-        if version == "editable":  # the source tree is the package: build the library into it
-            native.build(ROOT / "shoulder")
+        try:
+            if version == "editable":  # the source tree is the package: build the library into it
+                native.build(ROOT / "shoulder")
+                return
+            self._tmp = tempfile.TemporaryDirectory()
+            lib = native.build(Path(self._tmp.name))
+        except native.BuildError as err:
+            self.app.display_warning(
+                f"shoulder: the compiled kernels were not built, so this is a pure-Python wheel whose kernels run "
+                f"as their numpy twins (slower, same results); install a C compiler and rebuild to get them.\n{err}"
+            )
             return
-        self._tmp = tempfile.TemporaryDirectory()
-        lib = native.build(Path(self._tmp.name))
-        build_data["force_include"][str(lib)] = f"shoulder/{lib.name}"
+        bindings = lib.with_name(native.bindings_name(native.source_hash()))
+        for path in (lib, bindings):
+            build_data["force_include"][str(path)] = f"shoulder/{path.name}"
         build_data["pure_python"] = False
-        build_data["infer_tag"] = True
+        build_data["tag"] = native.wheel_platform_tag()
 
     def finalize(self, version, build_data, artifact_path):
         tmp = getattr(self, "_tmp", None)

@@ -132,7 +132,7 @@ def write_bindings(dest_dir: Path, source_dir: Path = SOURCE_DIR) -> Path:
     ffi = cffi.FFI()
     try:
         ffi.cdef(header_cdef(source_dir / HEADER))
-    except cffi.CDefError as err:
+    except (cffi.CDefError, cffi.FFIError) as err:
         raise BuildError(f"{source_dir / HEADER}: cffi cannot read this declaration: {err}") from None
     ffi.set_source("shoulder._native_bindings", None)  # None: ABI mode, no C extension is compiled
     target.parent.mkdir(parents=True, exist_ok=True)

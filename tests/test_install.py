@@ -21,6 +21,7 @@ def test_wheel_carries_the_model_files(tmp_path):
     )
     (wheel,) = wheels.glob("shoulder-*.whl")
     assert not wheel.name.endswith("-none-any.whl"), f"{wheel.name}: a wheel with compiled kernels is platform-specific"
+    assert "-py3-none-" in wheel.name, f"{wheel.name}: the kernels do not use the Python C API, so one wheel serves every Python 3"
     site = tmp_path / "site"
     subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target", str(site), str(wheel)], check=True)
     probe = textwrap.dedent(
