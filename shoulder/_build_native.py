@@ -103,7 +103,7 @@ def compiler() -> str:
         raise BuildError(
             "shoulder builds its compiled kernels once, with a C compiler (gcc or clang), and none was found "
             f"(tried {cc!r}, cc, gcc, clang): install one (Debian: apt install gcc; macOS: xcode-select --install; "
-            "Windows: a MinGW-w64 gcc or LLVM clang) or install shoulder from a binary wheel"
+            "Windows: MinGW-w64 gcc, which exports the kernels' functions) or install shoulder from a binary wheel"
         )
     return cc
 

@@ -93,7 +93,10 @@ def _open(lib_path: Path, bindings_path: Path) -> _Loaded:
     spec.loader.exec_module(module)  # defines module.ffi, the interface of shoulder.h (no header parsing)
     ffi = module.ffi
     lib = ffi.dlopen(str(lib_path))
-    digest = ffi.string(lib.sh_source_hash()).decode()
+    try:
+        digest = ffi.string(lib.sh_source_hash()).decode()
+    except AttributeError as err:  # a library that does not export its functions (e.g. built without MinGW on Windows)
+        raise ImportError(f"{lib_path}: {err}") from None
     if digest not in lib_path.name:
         raise ImportError(f"{lib_path}: built from sources {digest}, not those its name says; delete it to rebuild")
     return _Loaded(ffi, lib, lib_path)
@@ -103,8 +106,8 @@ FALLBACK_MESSAGE = (
     "shoulder's compiled kernels are not available ({reason}), so the numpy twins of the muscle paths, Hill forces and "
     "cartilage pressure run instead: the same results, but the muscle paths of a pose take about 30-50 times longer "
     "(milliseconds, not tens of microseconds) and a load-sharing solve about 10 times longer. To get them back, install "
-    "a C compiler (gcc or clang; Debian: apt install gcc; macOS: xcode-select --install; Windows: MinGW-w64 gcc or LLVM "
-    "clang) and reinstall shoulder, or install a binary wheel; unset " + HIDE_VARIABLE + " if it is set."
+    "a C compiler (gcc or clang; Debian: apt install gcc; macOS: xcode-select --install; Windows: MinGW-w64 gcc) "
+    "and reinstall shoulder, or install a binary wheel; unset " + HIDE_VARIABLE + " if it is set."
 )
 
 
@@ -126,7 +129,7 @@ def _load() -> _Loaded | str:
                 _STATE = loaded
                 return _STATE
             except (_build_native.BuildError, OSError, ImportError) as err:
-                reason = " ".join(str(err).split("\n")[:2])
+                reason = str(err)  # (a failed build's message ends with the compiler's)
         _STATE = reason
     warnings.warn(FALLBACK_MESSAGE.format(reason=reason), NativeFallbackWarning, stacklevel=3)
     return reason

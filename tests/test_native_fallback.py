@@ -224,6 +224,8 @@ _PROBE = textwrap.dedent(
         for F in forces:
             p = pressure.contact_pressure(mesh, None, head_radius_m=NATIVE.contact.head_radius_m, force_N=F)
             out["pressure"].append([p.displacement_m.tolist(), p.pressure_Pa.tolist(), p.iterations, p.peak_Pa, p.area_m2])
+        table = pressure.pressure_for_forces(NATIVE, np.array(forces), mesh=mesh)
+        out["table"] = [list(table.columns), table.drop(columns="force_error_pct").to_numpy(float).tolist()]
         out["warnings"] = [[type(w.message).__name__, str(w.message)] for w in caught]
     json.dump(out, sys.stdout)
     """
@@ -286,6 +288,9 @@ def test_twins_give_the_compiled_pressure(twins_and_kernels):
         np.testing.assert_allclose(H_a, H_b, rtol=0, atol=1e-14)
         np.testing.assert_allclose(p_a, p_b, rtol=0, atol=1e-11 * peak_b)
         assert peak_a == pytest.approx(peak_b, rel=1e-11) and area_a == pytest.approx(area_b, rel=1e-12)
+    # The table of those forces (its per-frame loop): the tolerances of the compiled table against the reference's.
+    assert twins["table"][0] == kernels["table"][0]
+    np.testing.assert_allclose(twins["table"][1], kernels["table"][1], rtol=1e-10, atol=1e-12)
 
 
 # ----------------------------------------------------------------------------- a wheel built without a compiler
