@@ -95,7 +95,7 @@ def _open(lib_path: Path, bindings_path: Path) -> _Loaded:
     lib = ffi.dlopen(str(lib_path))
     try:
         digest = ffi.string(lib.sh_source_hash()).decode()
-    except AttributeError as err:  # a library that does not export its functions (e.g. built without MinGW on Windows)
+    except (AttributeError, ffi.error) as err:  # a library that does not export its functions (e.g. clang on Windows)
         raise ImportError(f"{lib_path}: {err}") from None
     if digest not in lib_path.name:
         raise ImportError(f"{lib_path}: built from sources {digest}, not those its name says; delete it to rebuild")
@@ -104,8 +104,9 @@ def _open(lib_path: Path, bindings_path: Path) -> _Loaded:
 
 FALLBACK_MESSAGE = (
     "shoulder's compiled kernels are not available ({reason}), so the numpy twins of the muscle paths, Hill forces and "
-    "cartilage pressure run instead: the same results, but the muscle paths of a pose take about 30-50 times longer "
-    "(milliseconds, not tens of microseconds) and a load-sharing solve about 10 times longer. To get them back, install "
+    "cartilage pressure run instead: the same results (to the tolerances the tests hold them to), but the muscle paths "
+    "of a pose take 50-100 times longer (milliseconds, not tens of microseconds) and a load-sharing solve 5-10 times "
+    "longer. To get the kernels back, install "
     "a C compiler (gcc or clang; Debian: apt install gcc; macOS: xcode-select --install; Windows: MinGW-w64 gcc) "
     "and reinstall shoulder, or install a binary wheel; unset " + HIDE_VARIABLE + " if it is set."
 )

@@ -181,14 +181,22 @@ def test_no_compiler_means_the_twins_with_one_warning(unloaded, tmp_path):
     assert not list((tmp_path / "package").glob("_libshoulder-*.so"))
 
 
-def test_unloadable_library_means_the_twins_with_one_warning(unloaded, tmp_path):
-    """A file of the library's name that is no library (another platform's, a truncated copy): dlopen fails."""
+@pytest.mark.parametrize("kind", ["not a library", "exports nothing"])
+def test_unloadable_library_means_the_twins_with_one_warning(unloaded, tmp_path, kind):
+    """A file of the library's name that dlopen refuses (another platform's, a truncated copy), or a library
+    without the kernels' symbols (what clang makes on Windows without exports): the twins, and one warning."""
     unloaded.setattr(native, "_HERE", tmp_path)
     unloaded.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
-    (tmp_path / _build_native.library_name(_build_native.source_hash())).write_bytes(b"\x7fELF not really")
+    target = tmp_path / _build_native.library_name(_build_native.source_hash())
+    if kind == "not a library":
+        target.write_bytes(b"\x7fELF not really")
+    else:
+        (tmp_path / "empty.c").write_text("int sh_something_else(void) { return 0; }\n")
+        subprocess.run([_build_native.compiler(), "-shared", "-fPIC", "-o", str(target), str(tmp_path / "empty.c")], check=True)
     with pytest.warns(NativeFallbackWarning, match="numpy twins") as record:
         assert not native.available()
     assert len(record) == 1
+    assert (kind == "exports nothing") == ("sh_source_hash" in str(record[0].message))
 
 
 # ----------------------------------------------------------------------------- the twins against the kernels
