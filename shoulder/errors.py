@@ -45,3 +45,10 @@ class SolverError(ShoulderError, RuntimeError):
 
 class HillError(ShoulderError, ValueError):
     """Invalid Hill-muscle parameters or inputs (a non-positive force, a NaN length, ...)."""
+
+
+class NativeFallbackWarning(UserWarning):
+    """The compiled kernels cannot be built or loaded, so their numpy twins run (same results, slower).
+
+    Issued once per process, by :func:`shoulder.kernels.native.available`; the message gives the reason and what to install.
+    """

@@ -10,6 +10,7 @@ is only O(h); the joins get their own C¹ tests.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -392,12 +393,14 @@ def test_compiled_force_parts_equal_the_curve_functions(shape):
 
 
 def test_compiled_force_parts_survive_pickling():
-    """Pickled Hill parameters leave their kernel behind (its pointers are this process's) and make it again."""
+    """The kernel is not part of the Hill parameters (its pointers are this process's): a pickled copy is plain
+    data, makes its own kernel, gives the same forces, and the cache lets go of a kernel with its parameters."""
     import pickle
 
     p = params_example()
     L, V = p.tendon_slack_length_m + 0.9 * p.optimal_fibre_length_m, np.full(3, 0.01)
     before = force_parts(p, L, V)  # (the kernel is made and cached for p)
+    assert set(vars(p)) == {f.name for f in dataclasses.fields(p)}  # no hidden state on the frozen dataclass
     again = pickle.loads(pickle.dumps(p))  # a fresh object: its kernel is made anew
     for a, b in zip(force_parts(again, L, V), before):
         np.testing.assert_array_equal(a, b)

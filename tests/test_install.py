@@ -21,6 +21,7 @@ def test_wheel_carries_the_model_files(tmp_path):
     )
     (wheel,) = wheels.glob("shoulder-*.whl")
     assert not wheel.name.endswith("-none-any.whl"), f"{wheel.name}: a wheel with compiled kernels is platform-specific"
+    assert "-py3-none-" in wheel.name, f"{wheel.name}: the kernels do not use the Python C API, so one wheel serves every Python 3"
     site = tmp_path / "site"
     subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target", str(site), str(wheel)], check=True)
     probe = textwrap.dedent(
@@ -32,9 +33,9 @@ def test_wheel_carries_the_model_files(tmp_path):
         meshes = sorted(p.name for p in r.meshes_dir().glob("*.stl"))
         assert meshes == ["clavicle.stl", "humerus.stl", "radius.stl", "scapula.stl", "thorax_ribs.stl", "thorax_spine.stl", "ulna.stl"], meshes
         import shoulder.kernels.native as native
-        lib = native._locate()  # the compiled kernels came with the wheel: nothing is built at run time
-        assert lib.parent == Path(r"{site}") / "shoulder" / "kernels", lib
-        assert native.library().sh_source_hash().decode() in lib.name
+        lib, bindings = native._locate()  # the compiled kernels came with the wheel: nothing is built at run time
+        assert lib.parent == bindings.parent == Path(r"{site}") / "shoulder" / "kernels", (lib, bindings)
+        assert native.available() and native.library_hash() in lib.name
         m = shoulder.load_model()
         assert (m.nq, m.nv) == (17, 14)
         print("ok", m.urdf_path)

@@ -41,6 +41,7 @@ Newton, with the same constants and stopping rules as the numpy functions here. 
 readable reference; ``reference_contact_pressure`` runs it whole, and the tests require the two to
 agree (the same outcome, error message and iteration count, the head position to rounding; see
 ``tests/test_native_pressure.py``, and docs/stability_and_pressure.md, "Speed", for the times).
+Without the compiled kernels (:func:`shoulder.kernels.native.available`), the reference runs instead.
 
 References
 ----------
@@ -69,15 +70,7 @@ import numpy as np
 
 from shoulder.errors import GeometryError, InfeasibleFrame
 from shoulder.joint.glenoid import GlenoidCap, stability
-from shoulder.kernels.native import (
-    LAWS,
-    PRESSURE_CONVERGED,
-    PRESSURE_STRAIN,
-    PressureMatcher,
-    PressureMesh,
-    pressure_evaluate,
-    pressure_summary,
-)
+from shoulder.kernels import native
 
 __all__ = [
     "LayerLaw",
@@ -293,6 +286,11 @@ def foundation(mesh: CapMesh, layers: CartilageLayers, head_radius_m: float, H: 
 # The compiled kernels (shoulder/kernels/csrc/pressure.c): the same computations as foundation, _newton and _record
 
 
+def _kernels() -> bool:
+    """Whether the compiled kernels run (else the numpy reference does: :func:`shoulder.kernels.native.available`)."""
+    return native.available()
+
+
 @dataclass(frozen=True, eq=False)
 class _Compiled:
     """What the kernels need of a mesh: its nodes laid out for them, and the cap's frame G."""
@@ -308,29 +306,29 @@ def _compiled(mesh: CapMesh) -> _Compiled:
     """The kernels' copy of a mesh (made on first use; a CapMesh is not to be changed in place)."""
     found = _COMPILED.get(mesh)
     if found is None:
-        found = _COMPILED[mesh] = _Compiled(PressureMesh(mesh.points_m, mesh.normals, mesh.areas_m2, mesh.outer), mesh.cap.frame)
+        found = _COMPILED[mesh] = _Compiled(native.PressureMesh(mesh.points_m, mesh.normals, mesh.areas_m2, mesh.outer), mesh.cap.frame)
     return found
 
 
 def _law(layers: CartilageLayers) -> tuple[int, float, float]:
     """The kernels' code of the layer law and its two parameters (k1, k2)."""
     if layers.law is LayerLaw.LINEAR:
-        return LAWS["linear"], layers.confined_modulus_Pa, 0.0
+        return native.LAWS["linear"], layers.confined_modulus_Pa, 0.0
     if layers.law is LayerLaw.NEO_HOOKEAN:
-        return LAWS["neo-Hookean"], layers.c10_Pa, 0.0
-    return LAWS["exponential"], layers.alpha_Pa, layers.beta
+        return native.LAWS["neo-Hookean"], layers.c10_Pa, 0.0
+    return native.LAWS["exponential"], layers.alpha_Pa, layers.beta
 
 
 def foundation_compiled(mesh: CapMesh, layers: CartilageLayers, head_radius_m: float, H: np.ndarray):
     """:func:`foundation` by the compiled kernel: the same pressure, force and ∂force/∂H, to rounding."""
-    return pressure_evaluate(_compiled(mesh).nodes, head_radius_m, layers.thickness_m, *_law(layers), H)
+    return native.pressure_evaluate(_compiled(mesh).nodes, head_radius_m, layers.thickness_m, *_law(layers), H)
 
 
 def _record_compiled(mesh, head_radius_m, H, p, force, iterations, summary=None) -> Pressure:
     """:func:`_record` with the kernel's sums (``summary``: ``shoulder.kernels.native.pressure_summary`` of p, computed if not given)."""
     compiled = _compiled(mesh)
     if summary is None:
-        summary = pressure_summary(compiled.nodes, p)
+        summary = native.pressure_summary(compiled.nodes, p)
     total, moment, peak, area, edge = summary
     G = moment / total if total > 0 else np.zeros(3)
     local = compiled.frame.T @ G
@@ -345,7 +343,7 @@ def _record_compiled(mesh, head_radius_m, H, p, force, iterations, summary=None)
 def _matcher(mesh, layers, head_radius_m, tolerance, max_iterations):
     """The compiled force match of a mesh, layers and head (``shoulder.kernels.native.PressureMatcher``)."""
     clearance = mesh.cap.sphere_radius_m - head_radius_m
-    return PressureMatcher(_compiled(mesh).nodes, head_radius_m, layers.thickness_m, *_law(layers), clearance, tolerance, max_iterations)
+    return native.PressureMatcher(_compiled(mesh).nodes, head_radius_m, layers.thickness_m, *_law(layers), clearance, tolerance, max_iterations)
 
 
 def _match_compiled(mesh, layers, head_radius_m, F, tolerance, max_iterations, matcher=None) -> Pressure:
@@ -355,9 +353,9 @@ def _match_compiled(mesh, layers, head_radius_m, F, tolerance, max_iterations, m
     """
     matcher = _matcher(mesh, layers, head_radius_m, tolerance, max_iterations) if matcher is None else matcher
     res = matcher(F, summary=True)
-    if res.status == PRESSURE_STRAIN:
+    if res.status == native.PRESSURE_STRAIN:
         raise GeometryError(_strain_message(float(np.linalg.norm(F)), layers.thickness_m))
-    if res.status != PRESSURE_CONVERGED:
+    if res.status != native.PRESSURE_CONVERGED:
         raise GeometryError(_stalled_message(F, max_iterations))
     return _record_compiled(mesh, head_radius_m, res.H, res.p, res.force, res.iterations, res.summary)
 
@@ -430,7 +428,7 @@ def contact_pressure(
         When the force points outside the cap (the head would leave the glenoid) or the
         match needs more than 90 % strain.
     """
-    return _contact_pressure(mesh, layers, head_radius_m, displacement_m, force_N, tolerance, max_iterations, compiled=True)
+    return _contact_pressure(mesh, layers, head_radius_m, displacement_m, force_N, tolerance, max_iterations, compiled=_kernels())
 
 
 def reference_contact_pressure(
@@ -552,8 +550,9 @@ def pressure_rows(geometry, forces, layers, mesh, *, label=None, off_cap=OffCap.
     if not mesh.cap.sphere_radius_m - head_radius_m > 0:
         regular[:] = False
     slot = (np.cumsum(regular) - 1).tolist()
+    compiled = _kernels()
     if regular.any():
-        matcher = _matcher(mesh, layers, head_radius_m, _TOLERANCE, _MAX_ITERATIONS)
+        matcher = _matcher(mesh, layers, head_radius_m, _TOLERANCE, _MAX_ITERATIONS) if compiled else None
         F_regular = forces[regular]
         on_geometry_cap = stability(geometry.cap, F_regular)
         on_mesh_cap = on_geometry_cap if mesh.cap == geometry.cap else stability(mesh.cap, F_regular)
@@ -567,7 +566,10 @@ def pressure_rows(geometry, forces, layers, mesh, *, label=None, off_cap=OffCap.
             ratio = ratios[j]
             if inside[j]:
                 try:
-                    res = _match_compiled(mesh, layers, head_radius_m, F, _TOLERANCE, _MAX_ITERATIONS, matcher)
+                    if compiled:
+                        res = _match_compiled(mesh, layers, head_radius_m, F, _TOLERANCE, _MAX_ITERATIONS, matcher)
+                    else:
+                        res = reference_contact_pressure(mesh, layers, head_radius_m=head_radius_m, force_N=F)
                 except GeometryError as err:
                     failure = str(err)
             else:

@@ -53,7 +53,7 @@ import numpy as np
 
 from shoulder._util import per_model
 from shoulder.errors import HillError
-from shoulder.kernels.native import HillKernel
+from shoulder.kernels import native
 from shoulder.model.hill_parameters import (
     DEFAULT_MAX_CONTRACTION_VELOCITY_L0_PER_S,
     HillParameters,
@@ -241,22 +241,37 @@ def passive_force_length(l_norm):
 
 
 def _make_kernel(params: HillParameters):
-    """The compiled :func:`force_parts` of these parameters (``shoulder.kernels.native.HillKernel``)."""
+    """The compiled :func:`force_parts` of these parameters (``shoulder.kernels.native.HillKernel``); None when the
+    compiled kernels are not available (:func:`shoulder.kernels.native.available`)."""
+    if not native.available():
+        return None
     fibre_scale = params.optimal_fibre_length_m * np.cos(params.pennation_rad)
-    constants = (ACTIVE_WIDTH, _ACTIVE_CLIP, FV_CONCENTRIC_CURVATURE, FV_ECCENTRIC_PLATEAU, FV_TOE_FROM, _FV_TOE_ZERO,
-                 _FV_TOE_GAIN, _FV_ECC_C, _PE_S, _PE_DEN, _PE_X_LIN)  # the order of SH_HILL_* in shoulder/kernels/csrc/shoulder.h
-    return HillKernel(fibre_scale, params.max_contraction_velocity_L0_per_s * fibre_scale,
-                      params.max_isometric_force_N * np.cos(params.pennation_rad), params.tendon_slack_length_m, constants)
+    constants = native.hill_constants(
+        ACTIVE_WIDTH=ACTIVE_WIDTH, ACTIVE_CLIP=_ACTIVE_CLIP, FV_CURVATURE=FV_CONCENTRIC_CURVATURE,
+        FV_PLATEAU=FV_ECCENTRIC_PLATEAU, FV_TOE_FROM=FV_TOE_FROM, FV_TOE_ZERO=_FV_TOE_ZERO, FV_TOE_GAIN=_FV_TOE_GAIN,
+        FV_ECC_C=_FV_ECC_C, PE_S=_PE_S, PE_DEN=_PE_DEN, PE_X_LIN=_PE_X_LIN,
+    )  # fmt: skip
+    return native.HillKernel(
+        fibre_scale, params.max_contraction_velocity_L0_per_s * fibre_scale,
+        params.max_isometric_force_N * np.cos(params.pennation_rad), params.tendon_slack_length_m, constants,
+    )  # fmt: skip
 
 
 _kernel = per_model(_make_kernel)
-"""The kernel of a parameter set, made on first use and kept while the parameters live (not pickled with them)."""
+"""The kernel of a parameter set, made on first use and kept while the parameters live, not on the frozen
+dataclass: the parameters stay plain data (picklable, comparable), and a copy or a forked worker makes its own."""
 
 
 def force_parts_compiled(params: HillParameters, length_m, velocity_m_s):
     """:func:`force_parts` by the compiled kernel alone: (active, passive) float arrays, or None if an entry is
-    not finite (which :func:`force_parts` then reports). The kernel checks the two shapes agree."""
-    return _kernel(params)(length_m, velocity_m_s)
+    not finite (which :func:`force_parts` then reports). The kernel checks the two shapes agree.
+
+    Raises ImportError when the compiled kernels are not available.
+    """
+    kernel = _kernel(params)
+    if kernel is None:
+        raise ImportError("the compiled kernels are not available (shoulder.kernels.native.available())")
+    return kernel(length_m, velocity_m_s)
 
 
 def _kinematics(params, length_m, velocity_m_s):
@@ -354,7 +369,8 @@ def force_parts(params, length_m, velocity_m_s):
         and length_m.shape[-1:] == params.max_isometric_force_N.shape
         and length_m.dtype == velocity_m_s.dtype == np.float64
     ):
-        forces = _kernel(params)(length_m, velocity_m_s)  # None for a non-finite entry: the checks below name it
+        kernel = _kernel(params)
+        forces = None if kernel is None else kernel(length_m, velocity_m_s)  # None for a non-finite entry: the checks below name it
         if forces is not None:
             return forces
     return force_parts_reference(params, length_m, velocity_m_s)
