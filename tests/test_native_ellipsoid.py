@@ -312,9 +312,10 @@ def test_warm_sweep_through_lift_off():
         np.testing.assert_allclose(res.length[0], cold.length[i], atol=ATOL, rtol=0)
         np.testing.assert_allclose(res.t1[0], cold.t1[i], atol=ATOL, rtol=0)
         np.testing.assert_allclose(res.t2[0], cold.t2[i], atol=ATOL, rtol=0)
-        if not res.wraps[0]:  # exactly the straight length
+        if not res.wraps[0]:  # the straight length: the kernel's sum of squares and this one, to a few ulp
             d = (s[i] - p).tolist()
-            assert res.length[0] == math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) and res.arc[0] == 0.0
+            assert res.length[0] == pytest.approx(math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]), rel=4 * np.finfo(float).eps, abs=0)
+            assert res.arc[0] == 0.0
             assert np.isnan(state.z).all() and np.isnan(state.hinv).all()
     step = 0.14 / 280
     for half in (np.array(lengths[:281]), np.array(lengths[281:])):

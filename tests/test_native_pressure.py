@@ -272,8 +272,15 @@ def _reference_rows(geometry, forces, layers, mesh, label, off_cap):
 
 
 def _assert_same_table(table, expected):
-    for column in ("force_N", "stability_ratio", "on_cap", "carried", "edge_loaded"):
+    for column in ("on_cap", "carried", "edge_loaded"):
         np.testing.assert_array_equal(table[column].to_numpy(), expected[column].to_numpy(), err_msg=column)
+    # |F| and the stability ratio are computed for all frames at once in the table ((n, 3) @ (3, 3), norms of
+    # rows) and one frame at a time in the reference: BLAS sums the three products in another order (or with
+    # FMA) depending on the shape and the CPU, so they differ by a few ulp (measured 6.7e-16 relative in the
+    # ratio, 1 ulp of tan θ / tan α through arctan2 and tan). 1e-14 is some 50 ulp: any real difference in
+    # the geometry (a wrong frame, azimuth or rim angle) is many orders of magnitude larger.
+    for column in ("force_N", "stability_ratio"):
+        np.testing.assert_allclose(table[column].to_numpy(), expected[column].to_numpy(), rtol=1e-14, atol=0, err_msg=column)
     rest = [c for c in table.columns if c != "force_error_pct"]
     np.testing.assert_allclose(table[rest].to_numpy(float), expected[rest].to_numpy(float), rtol=1e-10, atol=1e-12)
     # the residual of the match, |Σ p A (−u) − F| / |F| ≈ 1e-8: the force sums agree to 1e-13 of |F|

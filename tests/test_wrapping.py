@@ -25,6 +25,8 @@ def implementation(request, monkeypatch):
 
 THORAX = np.array([0.0944, 0.2079, 0.147])
 """DAS4's thoracic-wall ellipsoid in our axes (x anterior, y up, z lateral), m."""
+EPS = np.finfo(float).eps
+"""Two computations of one length (a norm of rows, BLAS's dot, the C kernel's sum) agree to a few EPS, not bit for bit."""
 
 
 def _rot_z(phi):
@@ -110,7 +112,8 @@ def test_no_wrap_returns_straight_length():
     p, s = np.array([[0.1, 0.05, 0.0]]), np.array([[-0.1, 0.06, 0.01]])
     for res in (wrap_sphere(p, s, 0.04), wrap_cylinder(p, s, 0.04), wrap_ellipsoid(p, s, [0.04, 0.04, 0.04])):
         assert not res.wraps[0]
-        assert res.length[0] == np.linalg.norm(s - p)
+        # |S − P| two ways (a row norm here, BLAS's dot below): equal to a few ulp, not bit for bit.
+        assert res.length[0] == pytest.approx(np.linalg.norm(s - p), rel=4 * EPS, abs=0)
         assert res.arc[0] == 0.0
         # T strictly between P and S, on the segment: u1 = u2 = (S − P)/|S − P|.
         u = (s - p)[0] / np.linalg.norm(s - p)
@@ -410,7 +413,7 @@ def test_degenerate_rows_are_finite_and_flagged():
             assert np.all(np.isfinite(f))
         np.testing.assert_array_equal(res.inside, inside)
         np.testing.assert_array_equal(res.wraps, [False, False, True, True, False])
-        assert res.length[1] == np.linalg.norm(s_used[1] - p[1])  # 0 for P == S
+        assert res.length[1] == pytest.approx(np.linalg.norm(s_used[1] - p[1]), rel=4 * EPS, abs=0)  # 0 for P == S
     collinear = wrap_sphere(p[2:4], s[2:4], r)
     np.testing.assert_allclose(collinear.length[0], 2 * np.sqrt(0.1**2 - r**2) + r * (np.pi - 2 * np.arccos(r / 0.1)))
 
@@ -498,9 +501,10 @@ def test_ellipsoid_warm_sweep_through_lift_off():
             np.testing.assert_allclose(res.length, cold.length[i], atol=1e-10, rtol=0)
             np.testing.assert_allclose(res.t1[0], cold.t1[i], atol=1e-10)
             np.testing.assert_allclose(res.t2[0], cold.t2[i], atol=1e-10)
-        else:  # exactly the straight result
-            assert res.length[0] == np.linalg.norm(s[i : i + 1] - p, axis=1)[0] == cold.length[i] and res.arc[0] == 0.0
-            np.testing.assert_array_equal(res.t1[0], cold.t1[i])
+        else:  # the straight result, to rounding (one row here, the whole batch in `cold`: a few ulp at most)
+            assert res.length[0] == pytest.approx(np.linalg.norm(s[i] - p), rel=4 * EPS, abs=0)
+            assert res.length[0] == pytest.approx(cold.length[i], rel=4 * EPS, abs=0) and res.arc[0] == 0.0
+            np.testing.assert_allclose(res.t1[0], cold.t1[i], rtol=4 * EPS, atol=4 * EPS * np.abs(cold.t1[i]).max())
             assert np.isnan(state.z).all()
     _assert_c1(np.array(lengths[:201]), 0.14 / 200)
     _assert_c1(np.array(lengths[201:]), 0.14 / 200)
