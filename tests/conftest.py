@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +12,32 @@ import pytest
 import shoulder
 
 REPO = Path(__file__).resolve().parents[1]
+
+CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome")
+"""Where the viewer's screenshot test looks for a headless browser (as the Makefile's chromium target)."""
+
+
+def _no_chromium_reason() -> str | None:
+    """Why the screenshot tests cannot run here, or None when a Chromium is on PATH."""
+    if any(shutil.which(name) for name in CHROMIUM_NAMES):
+        return None
+    how = "make test installs it when run as root on Debian" if shutil.which("apt-get") else "install it with the system's package manager"
+    return (
+        f"no headless Chromium on PATH ({', '.join(CHROMIUM_NAMES)}): {how}; "
+        "or run 'sudo apt-get install -y --no-install-recommends chromium'"
+    )
+
+
+def pytest_collection_modifyitems(config, items):
+    """Skip the tests that drive a headless Chromium (marked ``chromium``, or named ``*screenshot*``) when
+    there is none, with the reason; unless SHOULDER_REQUIRE_CHROMIUM is set (CI), when they run and fail."""
+    needs = [item for item in items if item.get_closest_marker("chromium") or "screenshot" in item.name]
+    if not needs or os.environ.get("SHOULDER_REQUIRE_CHROMIUM"):
+        return
+    reason = _no_chromium_reason()
+    if reason is not None:
+        for item in needs:
+            item.add_marker(pytest.mark.skip(reason=reason))
 
 
 def shared_dir() -> Path | None:
