@@ -20,6 +20,32 @@ from .errors import ShoulderError
 __all__ = ["main"]
 
 _GH_CHOICES = ("ideal", "clearance", "both")
+_TABLE_FORMATS = ("csv", "parquet", "sto")  # shoulder.results_layout.FORMATS (not imported: --help stays quick)
+
+_EPILOGS = {
+    "abduction": """examples:
+  shoulder abduction --out results/abduction                 both GH laws, 13-109° in 3 s at 100 Hz
+  shoulder abduction --gh clearance --rate-hz 20 --hand-mass-kg 2 --out results/abd-2kg
+  shoulder abduction --format parquet --out results/abd      tables as Parquet instead of CSV
+
+The folder holds README.txt (what each file is, units, frames), metadata.json, the plots, viewer.html
+and one folder per GH law with its tables in kinematics/, muscles/, joint/ and solver/ (docs/cli.md).""",
+    "solve": """examples:
+  shoulder solve trial.trc --gh clearance --out results/trial        markers, low-passed at 6 Hz
+  shoulder solve trial.c3d --cutoff-hz none --out results/trial      markers, unfiltered
+  shoulder solve angles.csv --motion-format csv --format sto --out results/angles
+
+The folder's layout is that of `shoulder abduction` (see its --help and results/README.txt).""",
+    "view": """examples:
+  shoulder view results/abduction               opens results/abduction/viewer.html in the browser
+  shoulder view results/abduction --no-browser  prints the page's path only""",
+    "sweep": """examples:
+  shoulder sweep sweep.toml --out results/sweep              a LocalCluster on every core
+  shoulder sweep sweep.toml --serial                         one case after the other, no Dask
+  shoulder sweep sweep.toml --scheduler tcp://host:8786      a running Dask cluster
+
+A sweep started again on the same --out runs only the cases not yet done (docs/cli.md, "Sweeps").""",
+}
 
 
 class _UsageError(Exception):
@@ -67,35 +93,39 @@ def _parser() -> _Parser:
 
     p.add_argument("--version", action="version", version=f"shoulder {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    def command(name, **kw):
+        return sub.add_parser(name, epilog=_EPILOGS[name], formatter_class=argparse.RawDescriptionHelpFormatter, **kw)
     sub.required = True
 
     def common(sp, *, gh_default="both"):
         sp.add_argument("--gh", choices=_GH_CHOICES, default=gh_default, help=f"GH joint law (default {gh_default})")
         sp.add_argument("--hand-mass-kg", type=_non_negative, default=0.0, metavar="M", help="mass held in the hand, kg (default 0)")
         sp.add_argument("--muscles", choices=("quental", "delft"), default="quental", help="muscle set (default quental: 21 muscles, 69 bundles)")
-        sp.add_argument("--out", type=Path, metavar="DIR", help="write a results folder (tables, .sto, metadata.json, plots)")
+        sp.add_argument("--out", type=Path, metavar="DIR", help="write a results folder (README.txt, tables by GH law and kind, plots, viewer.html, metadata.json)")
+        sp.add_argument("--format", choices=_TABLE_FORMATS, default="csv", help="format of the tables: csv (default), parquet (needs pyarrow) or sto (OpenSim storage)")
         sp.add_argument("--force", action="store_true", help="replace DIR if it exists")
         sp.add_argument("--no-progress", action="store_true", help="no progress bars")
         sp.add_argument("--workers", type=_positive(int), metavar="N", help="processes that solve the motion's segments (default: every core; 1 for this process only)")
 
-    a = sub.add_parser("abduction", help="the abduction study of Quental et al. (2016)", description="Frontal-plane abduction with the Ludewig rhythm, solved with the ideal and/or the clearance GH joint.")
+    a = command("abduction", help="the abduction study of Quental et al. (2016)", description="Frontal-plane abduction with the Ludewig rhythm, solved with the ideal and/or the clearance GH joint.")
     a.add_argument("--start-deg", type=float, default=13.0, help="start elevation, degrees (default 13)")
     a.add_argument("--stop-deg", type=float, default=109.0, help="stop elevation, degrees (default 109)")
     a.add_argument("--duration-s", type=_positive(float), default=3.0, help="duration, s (default 3)")
     a.add_argument("--rate-hz", type=_positive(float), default=100.0, help="sampling rate, Hz (default 100)")
     common(a)
 
-    s = sub.add_parser("solve", help="load sharing along a motion file", description="Read a motion (.csv ISB angles, .mot/.sto coordinates, .trc/.c3d markers) and solve it.")
+    s = command("solve", help="load sharing along a motion file", description="Read a motion (.csv ISB angles, .mot/.sto coordinates, .trc/.c3d markers) and solve it.")
     s.add_argument("motion_file", type=Path, metavar="MOTION_FILE")
-    s.add_argument("--format", choices=("csv", "mot", "sto", "trc", "c3d"), help="file format (default: from the suffix)")
+    s.add_argument("--motion-format", choices=("csv", "mot", "sto", "trc", "c3d"), help="the motion file's format (default: from its suffix)")
     s.add_argument("--cutoff-hz", type=_cutoff, default=6.0, metavar="HZ", help="marker low-pass cut-off, Hz, or 'none' (default 6; marker files only)")
     common(s)
 
-    v = sub.add_parser("view", help="open a results folder in the viewer", description="Show a results folder in the 3-D viewer.")
+    v = command("view", help="open a results folder in the viewer", description="Show a results folder in the 3-D viewer.")
     v.add_argument("results_dir", type=Path, metavar="RESULTS_DIR")
     v.add_argument("--no-browser", action="store_true", help="print the page's path without opening a browser")
 
-    w = sub.add_parser("sweep", help="a parameter sweep on Dask", description="Run (or resume) the sweep of SPEC.toml on a Dask cluster; writes DIR/cases/*.json and DIR/summary.csv.")
+    w = command("sweep", help="a parameter sweep on Dask", description="Run (or resume) the sweep of SPEC.toml on a Dask cluster; writes DIR/cases/*.json and DIR/summary.csv.")
     w.add_argument("spec", type=Path, metavar="SPEC.toml")
     w.add_argument("--scheduler", metavar="ADDRESS", help="address of a running Dask scheduler (default: a LocalCluster)")
     w.add_argument("--workers", type=_positive(int), metavar="N", help=f"LocalCluster worker processes (default the number of cores, {os.cpu_count()})")
@@ -137,34 +167,51 @@ def _progress(args) -> bool:
 def _laws(gh: str):
     from .loadsharing import GH
 
-    return [GH.IDEAL, GH.CLEARANCE] if gh == "both" else [GH(gh)]
+    return [GH.CLEARANCE, GH.IDEAL] if gh == "both" else [GH(gh)]  # the first is the viewer's main scene
 
 
 def _check_out(args) -> None:
     if args.out is not None and args.out.exists() and not args.force:
         raise FileExistsError(f"{args.out} exists; choose another folder or pass --force to replace it")
+    if args.out is not None:
+        from .output import check_format
+
+        check_format(args.format)  # before solving: Parquet without pyarrow
 
 
 def _solve_all(model, motion, args):
+    import time
+
     from .loadsharing import Options, solve
 
     options = Options(hand_mass_kg=args.hand_mass_kg, progress=_progress(args), workers=args.workers)
-    return {law.value: solve(model, motion, law, options) for law in _laws(args.gh)}
+    start = time.perf_counter()
+    results = {law.value: solve(model, motion, law, options) for law in _laws(args.gh)}
+    return results, time.perf_counter() - start
 
 
-def _report(results, out) -> None:
+def _report(results, elapsed_s, out) -> None:
     import numpy as np
 
+    from .report import describe_outputs, run_lines
+
+    print("\n".join(run_lines(results)))
+    frames = next(iter(results.values())).motion.n_frames
+    print(f"solved   {' and '.join(results)} in {elapsed_s:.1f} s ({1e3 * elapsed_s / (frames * len(results)):.2f} ms per frame and law)")
     for name, r in results.items():
         g = np.linalg.norm(r.gh_force_body_N, axis=1)
         tr = np.linalg.norm(r.translation_body_m, axis=1) * 1e3
         print(f"{name:>9} GH: {r.motion.n_frames} frames, peak GH force {g.max():.1f} N ({100 * g.max() / (9.81 * r.model.subject.mass_kg):.1f} % BW), "
               f"largest translation {tr.max():.3f} mm, peak activation {r.activations.max():.3f}")  # fmt: skip
-    print(f"results written to {out}" if out is not None else "(pass --out DIR to write the results folder)")
+    if out is None:
+        print("(pass --out DIR to write the results folder)")
+        return
+    print(f"results written to {out}")
+    for line in describe_outputs(out):
+        print(f"  {line}")
 
 
 def _abduction(args, command) -> int:
-    from .kinematics import humerothoracic_angles_deg
     from .model import load_model
     from .output import write_results
     from .rhythm import abduction
@@ -173,19 +220,21 @@ def _abduction(args, command) -> int:
     _check_out(args)
     model = load_model(muscles=args.muscles)
     motion = abduction(start_deg=args.start_deg, stop_deg=args.stop_deg, duration_s=args.duration_s, rate_hz=args.rate_hz, model=model)
-    results = _solve_all(model, motion, args)
+    results, elapsed = _solve_all(model, motion, args)
     if args.out is not None:
         extra = {}
         if len(results) == 2:
+            from .kinematics import humerothoracic_angles_deg
+
             elevation = humerothoracic_angles_deg(model, model.create_data(), motion.q)[:, 1]
             extra["comparison"] = AbductionStudy(model, motion, elevation, results["ideal"], results["clearance"]).comparison()
         parameters = {
             "study": "abduction (Quental et al. 2016)", "start_deg": args.start_deg, "stop_deg": args.stop_deg,
             "duration_s": args.duration_s, "rate_hz": args.rate_hz, "hand_mass_kg": args.hand_mass_kg,
-            "muscles": args.muscles, "gh": args.gh,
+            "muscles": args.muscles, "gh": args.gh, "format": args.format,
         }  # fmt: skip
-        write_results(args.out, results, parameters=parameters, command=command, extra_tables=extra, force=args.force)
-    _report(results, args.out)
+        write_results(args.out, results, parameters=parameters, command=command, extra_tables=extra, force=args.force, format=args.format)
+    _report(results, elapsed, args.out)
     return 0
 
 
@@ -196,15 +245,16 @@ def _solve(args, command) -> int:
 
     _check_out(args)
     model = load_model(muscles=args.muscles)
-    motion = read_motion(args.motion_file, model, format=args.format, cutoff_hz=args.cutoff_hz)
-    results = _solve_all(model, motion, args)
+    motion = read_motion(args.motion_file, model, format=args.motion_format, cutoff_hz=args.cutoff_hz)
+    results, elapsed = _solve_all(model, motion, args)
     if args.out is not None:
         parameters = {
-            "motion_file": str(args.motion_file), "format": args.format or args.motion_file.suffix.lstrip("."),
+            "motion_file": str(args.motion_file), "motion_format": args.motion_format or args.motion_file.suffix.lstrip("."),
             "cutoff_hz": args.cutoff_hz, "hand_mass_kg": args.hand_mass_kg, "muscles": args.muscles, "gh": args.gh,
+            "format": args.format,
         }  # fmt: skip
-        write_results(args.out, results, parameters=parameters, command=command, force=args.force)
-    _report(results, args.out)
+        write_results(args.out, results, parameters=parameters, command=command, force=args.force, format=args.format)
+    _report(results, elapsed, args.out)
     return 0
 
 

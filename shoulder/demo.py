@@ -1,8 +1,10 @@
 """``make demo``: the abduction study of Quental et al. (2016) on the bundled model.
 
 Runs the unloaded frontal-plane abduction (13° to 109° in 3 s at 100 Hz) with the ideal
-GH joint and with the GH joint with clearance, prints the motion's constraint residuals
-and a summary of the two laws, and writes ``results/`` (tables, plots, metadata).
+GH joint and with the GH joint with clearance and writes ``results/`` (README.txt, tables by
+law and kind, plots, viewer.html, metadata.json). It prints, in one screen, what it ran (model,
+subject, motion, GH laws and options), how long each step took, the motion's constraint
+residuals, a summary of the two laws and where the outputs are.
 """
 
 from __future__ import annotations
@@ -14,9 +16,12 @@ from pathlib import Path
 
 import numpy as np
 
+from . import __version__
 from .model import load_model
+from .output import write_results
+from .report import describe_outputs, run_lines, workers_used
 from .scapulothoracic import scapulothoracic_bias, scapulothoracic_jacobian, scapulothoracic_residual
-from .studies import abduction, write_results
+from .studies import abduction
 
 
 def constraint_residuals(model, data, motion) -> dict[str, np.ndarray]:
@@ -36,38 +41,38 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rate-hz", type=float, default=100.0, help="sampling of the motion (default 100)")
     args = parser.parse_args(argv)
 
-    t0 = time.perf_counter()
+    start = t0 = time.perf_counter()
     model = load_model()
-    s = model.subject
-    print(
-        f"shoulder: DAS4 model scaled to {s.mass_kg:g} kg, {s.height_m:g} m; {len(model.muscles)} muscles in "
-        f"{len(model.bundles)} bundles; loaded and calibrated in {time.perf_counter() - t0:.2f} s"
-    )
+    loaded = time.perf_counter() - t0
     t0 = time.perf_counter()
     study = abduction(model=model, rate_hz=args.rate_hz, progress=sys.stderr.isatty())
-    elapsed = time.perf_counter() - t0
+    solved = time.perf_counter() - t0
+    named = {"clearance": study.clearance, "ideal": study.ideal}
     n = study.motion.n_frames
-    print(f"{study.motion.source}: {n} frames, both GH laws solved in {elapsed:.1f} s ({1e3 * elapsed / n:.1f} ms per frame)")
+    print(f"shoulder {__version__}: the abduction study of Quental et al. (2016), with both GH laws")
+    print("\n".join(run_lines(named)))
+    workers = workers_used(study.clearance)
+    print(f"time     model loaded and calibrated in {loaded:.1f} s; both laws solved in {solved:.1f} s "
+          f"({1e3 * solved / (2 * n):.2f} ms per frame and law, {workers} worker{'s' * (workers != 1)})")  # fmt: skip
     res = constraint_residuals(model, model.create_data(), study.motion)
     print(
-        f"scapulothoracic constraint along the motion: |φ| ≤ {res['position_m'].max():.1e} m, "
-        f"|J·v| ≤ {res['velocity_m_s'].max():.1e} m/s, |J·a + J̇·v| ≤ {res['acceleration_m_s2'].max():.1e} m/s²"
-    )
-    print(
-        f"equilibrium residual: ideal ≤ {study.ideal.residual_Nm.max():.1e} N·m, clearance ≤ {study.clearance.residual_Nm.max():.1e} N·m; "
+        f"checks   scapulothoracic constraint |φ| ≤ {res['position_m'].max():.1e} m, |J·v| ≤ {res['velocity_m_s'].max():.1e} m/s, "
+        f"|J·a + J̇·v| ≤ {res['acceleration_m_s2'].max():.1e} m/s²;\n         equilibrium residual ≤ "
+        f"{max(study.ideal.residual_Nm.max(), study.clearance.residual_Nm.max()):.1e} N·m; "
         f"Hertz iterations per frame {study.clearance.iterations.min()}-{study.clearance.iterations.max()}"
     )
     print()
-    print("GH reaction (force of the glenoid on the humerus, magnitude) and the head centre's translation relative")
-    print("to the glenoid centre, scapula ISB frame (clearance law: radius 25 mm, clearance 1.7 mm, K = 500 N/mm^1.5):")
+    print("GH reaction (force of the glenoid on the humerus, magnitude) and the head centre's translation")
+    print("relative to the glenoid centre, scapula ISB frame (clearance law):")
     print(study.summary())
-    out = write_results(study, Path(args.out), force=True, command="python -m shoulder.demo " + " ".join(argv or sys.argv[1:]))
     print()
-    extras = [name for name in ("viewer.html",) if (out / name).is_file()]
-    print(f"written {out}/: tables (CSV, Parquet, OpenSim .sto), gh_force.png, translation.png, muscle_forces.png, "
-          f"metadata.json{''.join(', ' + e for e in extras)}")
-    if extras:
-        print(f"open {out / 'viewer.html'} in a browser to watch the humeral head migrate in the glenoid")
+    t0 = time.perf_counter()
+    arguments = study.folder_arguments()
+    command = "python -m shoulder.demo " + " ".join(sys.argv[1:] if argv is None else argv)
+    out = write_results(Path(args.out), arguments.pop("results"), force=True, command=command, **arguments)
+    print(f"outputs  written to {out}/ in {time.perf_counter() - t0:.1f} s (all done in {time.perf_counter() - start:.1f} s):")
+    for line in describe_outputs(out):
+        print(f"  {line}")
     return 0
 
 

@@ -1,17 +1,22 @@
 """Results folders: every table of one or more :class:`~shoulder.loadsharing.Results`, written atomically.
 
 :func:`write_results` writes, into a temporary sibling folder that is renamed into place at
-the end (so a crash never leaves a half-written folder):
+the end (so a crash never leaves a half-written folder)::
 
-* ``<name>_<table>.csv`` and ``.parquet`` for every table of ``Results.tables()`` (``<name>``
-  is the GH law, ``ideal`` or ``clearance``, or the key given), and any extra tables;
-* ``<name>_muscle_forces_N.sto`` and ``<name>_activations.sto``, OpenSim storage files;
-* ``metadata.json``: the model data's hash, the subject and muscle set, the motion, every
-  option of the solve and every parameter given, the package versions and the command;
-* PNG plots (GH force, head translation, strongest muscles), when matplotlib is installed;
-* ``viewer.html``, the viewer's offline page, when :mod:`shoulder.viewer` and meshcat are there.
+    README.txt           what each file is, its units and frames (shoulder.results_layout)
+    metadata.json        the model data's hash, subject, muscle set, motion, every option of the solve,
+                         every parameter given, package versions, the command
+    viewer.html          the viewer's offline page (when shoulder.viewer and meshcat are there)
+    *.png                the plots (shoulder.plots; when matplotlib is installed)
+    comparison.csv       the study's own tables (extra_tables)
+    <law>/               one folder per GH law (ideal, clearance, or the key given):
+        kinematics/      angles_deg, humerothoracic_deg, translation_mm
+        muscles/         muscle_forces_N, activations, muscle_totals_N
+        joint/           gh_force_N, contact, stability, thorax_forces_N, reaction_sc, _ac, _hu, _ru
+        solver/          solver, residual_Nm
 
-An existing folder is replaced only with ``force=True``.
+Tables are CSV by default, Parquet (``format="parquet"``) or OpenSim storage (``format="sto"``) on
+request. An existing folder is replaced only with ``force=True``.
 """
 
 from __future__ import annotations
@@ -25,14 +30,17 @@ import sys
 import tempfile
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Callable, Mapping, Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
+from .errors import ShoulderError
 from .io import write_sto
+from .kinematics import humerothoracic_angles_deg
 from .loadsharing import Results
+from .results_layout import FORMATS, law_kind, readme
 
-__all__ = ["PACKAGES", "jsonable", "package_versions", "write_results"]
+__all__ = ["PACKAGES", "check_format", "jsonable", "law_tables", "package_versions", "write_results"]
 
 PACKAGES = ("shoulder", "pin", "proxsuite", "qpsolvers", "numpy", "pandas", "pyarrow", "scipy", "dask", "distributed", "ezc3d", "matplotlib")
 """Packages whose versions are recorded in ``metadata.json``."""
@@ -86,6 +94,56 @@ def _named(results) -> dict[str, Results]:
     return out
 
 
+def law_tables(results: Results) -> dict[str, object]:
+    """Every table of one law's folder, by name: ``Results.tables()``, the motion's angles, the
+    humerothoracic angles and the GH stability (DataFrames indexed by ``time_s``)."""
+    import pandas as pd
+
+    from .glenoid import stability_for_results
+
+    model, motion = results.model, results.motion
+    index = pd.Index(results.t, name="time_s")
+    tables = {"angles_deg": pd.DataFrame(motion.angles_deg(), index=index)}
+    ht = humerothoracic_angles_deg(model, model.create_data(), motion.q)
+    tables["humerothoracic_deg"] = pd.DataFrame(ht, index=index, columns=["plane_of_elevation", "elevation", "axial_rotation"])
+    tables.update(results.tables())
+    tables["stability"] = stability_for_results(model, results)
+    return tables
+
+
+def check_format(table_format: str) -> str:
+    """``table_format`` if it is one of :data:`~shoulder.results_layout.FORMATS` that can be written here.
+
+    Raises ValueError for an unknown format, ShoulderError for Parquet without pyarrow.
+    """
+    if table_format not in FORMATS:
+        raise ValueError(f"format={table_format!r}: choose one of {', '.join(FORMATS)}")
+    if table_format == "parquet":
+        try:
+            import pyarrow  # noqa: F401
+        except ImportError:
+            raise ShoulderError("Parquet tables need pyarrow: pip install 'shoulder[tables]' (or use the default CSV)") from None
+    return table_format
+
+
+def _write_table(stem: Path, table, table_format: str, title: str) -> Path:
+    """Write ``table`` as ``stem`` + suffix; a table with text columns in .sto format is written as CSV."""
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    import pandas as pd
+
+    numeric = all(pd.api.types.is_numeric_dtype(dtype) or pd.api.types.is_bool_dtype(dtype) for dtype in table.dtypes)
+    if table_format == "sto" and numeric:
+        path = stem.with_suffix(".sto")
+        write_sto(path, table, name=title)
+    elif table_format == "parquet":
+        path = stem.with_suffix(".parquet")
+        table.to_parquet(path)
+    else:
+        path = stem.with_suffix(".csv")
+        table.to_csv(path)
+    return path
+
+
 def write_results(
     folder: str | Path,
     results: Results | Sequence[Results] | Mapping[str, Results],
@@ -94,33 +152,35 @@ def write_results(
     command: str | None = None,
     extra_tables: Mapping | None = None,
     force: bool = False,
-    plots: bool | Callable[[Path], None] = True,
-    parquet: bool = True,
+    format: str = "csv",  # noqa: A002  (the CLI's --format)
+    plots: bool = True,
     viewer: bool | Mapping = True,
 ) -> Path:
-    """Write a results folder atomically.
+    """Write a results folder atomically (its layout: :mod:`shoulder.output`, :mod:`shoulder.results_layout`).
 
     Parameters
     ----------
     folder : path
         The folder to create. Its parent is created if needed.
     results : Results, sequence of Results (one per GH law) or mapping of name to Results
-        All on the same model.
+        All on the same model and motion; each gets a folder ``<name>/`` (the law's name by default).
+        The first is the viewer's main scene, the others are compared beside it.
     parameters : mapping, optional
         The study's parameters (e.g. the motion's settings), recorded in ``metadata.json``.
     command : str, optional
         The command line; by default ``sys.argv``.
     extra_tables : mapping of str to DataFrame, optional
-        More tables, written as ``<key>.csv`` (and ``.parquet``).
+        More tables (a study's own, e.g. ``comparison``), written at the top level.
     force : bool
         Replace an existing folder.
-    plots, parquet, viewer : bool
-        Write the PNG plots (needs matplotlib), Parquet tables (needs pyarrow) and the viewer's
-        offline page ``viewer.html`` (needs :mod:`shoulder.viewer` and meshcat); each is skipped,
-        and noted in the metadata under ``skipped``, when it cannot be made. ``plots`` may also
-        be a function that draws a study's own plots into the (temporary) folder it is given, and
-        ``viewer`` a mapping of options for :func:`shoulder.viewer.to_html` (e.g. ``pressure=True``).
-        The first results are the viewer's main scene, the others are compared beside it.
+    format : {"csv", "parquet", "sto"}
+        The tables' format: CSV (default), Parquet (needs pyarrow) or OpenSim storage (.sto; a table
+        with text columns, the solver's, stays CSV).
+    plots, viewer : bool
+        Write the PNG plots of :mod:`shoulder.plots` (needs matplotlib) and the viewer's offline page
+        ``viewer.html`` (needs :mod:`shoulder.viewer` and meshcat); each is skipped, and noted in the
+        metadata under ``skipped``, when it cannot be made. ``viewer`` may also be a mapping of options
+        for :func:`shoulder.viewer.to_html` (e.g. ``pressure=True``).
 
     Returns
     -------
@@ -131,46 +191,58 @@ def write_results(
     ------
     FileExistsError
         ``folder`` exists and ``force`` is false.
+    ShoulderError
+        ``format="parquet"`` without pyarrow (before anything is written).
     """
     folder = Path(folder)
     named = _named(results)
     if not named:
         raise ValueError("no results to write")
+    table_format = check_format(format)
+    for name in [*named, *(extra_tables or {})]:
+        if not name or Path(name).name != name or name.startswith("."):
+            raise ValueError(f"{name!r} cannot name a file or folder of the results: use a plain name such as 'clearance'")
     if folder.exists() and not force:
         raise FileExistsError(f"{folder} exists; choose another folder or pass --force (force=True) to replace it")
     folder.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}-", dir=folder.parent))
     skipped = []
     try:
-        if parquet:
-            try:
-                import pyarrow  # noqa: F401
-            except ImportError:
-                parquet = False
-                skipped.append("parquet tables (pip install pyarrow)")
-        tables = {f"{name}_{t}": table for name, r in named.items() for t, table in r.tables().items()}
-        tables.update(extra_tables or {})
-        for name, table in tables.items():
-            table.to_csv(tmp / f"{name}.csv")
-            if parquet:
-                table.to_parquet(tmp / f"{name}.parquet")
         for name, r in named.items():
-            write_sto(tmp / f"{name}_muscle_forces_N.sto", r.muscle_forces_N, name=f"{name} muscle forces (N)")
-            write_sto(tmp / f"{name}_activations.sto", r.bundle_activations, name=f"{name} activations")
+            for stem, table in law_tables(r).items():
+                _write_table(tmp / name / law_kind(stem) / stem, table, table_format, f"{name} {stem}")
+        for stem, table in (extra_tables or {}).items():
+            _write_table(tmp / stem, table, table_format, stem)
         if plots:
             try:
-                (plots if callable(plots) else lambda where: _plots(named, where))(tmp)
+                from .plots import write_plots
+
+                write_plots(named, tmp)
             except ImportError:
                 skipped.append("plots (pip install matplotlib)")
         if viewer:
             _viewer_page(named, tmp, skipped, viewer if isinstance(viewer, Mapping) else {})
         meta = _metadata(named, parameters or {}, command, skipped)
+        meta["format"] = table_format
         (tmp / "metadata.json").write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
+        (tmp / "README.txt").write_text(readme(tmp, _readme_header(named, meta), list(named), table_format), encoding="utf-8")
         _move_into_place(tmp, folder, force)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return folder
+
+
+def _readme_header(named: Mapping[str, Results], meta: Mapping) -> list[str]:
+    from . import __version__
+    from .report import run_lines
+
+    return [
+        f"shoulder results, written {meta['created_utc']} by shoulder {__version__}",
+        f"command  {meta['command']}",
+        *run_lines(named),
+        "(every option of each solve is in metadata.json)",
+    ]
 
 
 def _viewer_page(named: Mapping[str, Results], folder: Path, skipped: list, options: Mapping) -> None:
@@ -226,49 +298,3 @@ def _metadata(named: Mapping[str, Results], parameters, command, skipped) -> dic
         "skipped": skipped,
         "versions": package_versions(),
     }
-
-
-def _plots(named: Mapping[str, Results], folder: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    styles = ("-", "--", ":", "-.")
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for (name, r), ls in zip(named.items(), styles * 8):
-        g = r.gh_force_N
-        for col, colour in zip(("anterior", "superior", "lateral", "magnitude"), ("C0", "C1", "C2", "k")):
-            ax.plot(g.index, g[col], color=colour, ls=ls, label=f"{col}, {name}")
-    ax.set(xlabel="time (s)", ylabel="force of the glenoid on the humerus (N)", title="GH reaction, scapula ISB frame")
-    ax.legend(fontsize=7, ncol=2)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(folder / "gh_force.png", dpi=110)
-    plt.close(fig)
-
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for (name, r), ls in zip(named.items(), styles * 8):
-        t = r.translation_mm
-        for col, colour in zip(t.columns, ("C0", "C1", "C2")):
-            ax.plot(t.index, t[col], color=colour, ls=ls, label=f"{col}, {name}")
-    ax.set(xlabel="time (s)", ylabel="head-centre translation (mm)", title="GH translation, scapula ISB frame")
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(folder / "translation.png", dpi=110)
-    plt.close(fig)
-
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    first = next(iter(named.values())).muscle_totals_N
-    top = first.max().sort_values(ascending=False).index[:10]
-    for (name, r), ls in zip(named.items(), styles * 8):
-        m = r.muscle_totals_N
-        for i, muscle in enumerate(top):
-            ax.plot(m.index, m[muscle], color=f"C{i}", ls=ls, label=muscle if ls == "-" else None)
-    ax.set(xlabel="time (s)", ylabel="muscle force (N)", title=f"The ten strongest muscles ({', '.join(f'{ls} {n}' for n, ls in zip(named, styles))})")
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(folder / "muscle_forces.png", dpi=110)
-    plt.close(fig)

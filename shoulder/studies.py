@@ -2,14 +2,14 @@
 
 :func:`abduction` is the study of Quental et al. (2016): the unloaded frontal-plane
 abduction from 13° to 109° solved with the ideal GH joint and with the GH joint
-with clearance, and their comparison.
+with clearance, and their comparison. Its results folder is written by
+:func:`shoulder.output.write_results` (``study.folder_arguments()`` gives what to pass).
 """
 
 from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -49,6 +49,25 @@ class AbductionStudy:
             index=self.ideal.gh_force_N.index,
         )
         return table.join(self.clearance.translation_mm.add_prefix("translation_").add_suffix("_mm"))
+
+    def folder_arguments(self) -> dict:
+        """Keyword arguments of :func:`shoulder.output.write_results` for this study's results folder.
+
+        Both laws (the clearance law first: the viewer's main scene, with the glenoid pressure), the
+        ``comparison`` table and the study's parameters.
+        """
+        parameters = {
+            "study": "abduction (Quental et al. 2016)",
+            "motion": self.motion.source,
+            "frames": self.motion.n_frames,
+            "largest_residual_Nm": {"ideal": float(self.ideal.residual_Nm.max()), "clearance": float(self.clearance.residual_Nm.max())},
+        }
+        return {
+            "results": {"clearance": self.clearance, "ideal": self.ideal},
+            "parameters": parameters,
+            "extra_tables": {"comparison": self.comparison()},
+            "viewer": {"pressure": True},
+        }
 
     def summary(self, every_deg: float = 12.0) -> str:
         """A short text table of the study, one row every ``every_deg`` of elevation."""
@@ -93,82 +112,3 @@ def abduction(
     ideal = solve(model, motion, GH.IDEAL, options)
     clearance = solve(model, motion, GH.CLEARANCE, options)
     return AbductionStudy(model=model, motion=motion, elevation_deg=elevation, ideal=ideal, clearance=clearance)
-
-
-def write_results(study: AbductionStudy, folder: str | Path, *, force: bool = False, command: str = "") -> Path:
-    """Write the study's results folder with :func:`shoulder.output.write_results`.
-
-    Tables of both laws (CSV, Parquet, OpenSim .sto), ``comparison.csv``, this study's plots
-    against elevation (PNG), ``viewer.html`` and ``metadata.json``. The folder is written in a
-    temporary sibling and renamed into place, so a failure never leaves a half-written folder;
-    an existing folder is replaced only with ``force``.
-    """
-    from .output import write_results as write_folder
-
-    parameters = {
-        "study": "abduction (Quental et al. 2016)",
-        "motion": study.motion.source,
-        "frames": study.motion.n_frames,
-        "largest_residual_Nm": {"ideal": float(study.ideal.residual_Nm.max()), "clearance": float(study.clearance.residual_Nm.max())},
-    }
-    return write_folder(
-        folder,
-        {"clearance": study.clearance, "ideal": study.ideal},  # the viewer's main scene is the clearance law
-        parameters=parameters,
-        command=command or None,
-        extra_tables={"comparison": study.comparison()},
-        force=force,
-        plots=lambda where: _plots(study, where),
-        viewer={"pressure": True},
-    )
-
-
-def _plots(study: AbductionStudy, folder: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    e = study.elevation_deg
-    gi, gc = study.ideal.gh_force_N, study.clearance.gh_force_N
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for col, colour in zip(("anterior", "superior", "lateral", "magnitude"), ("C0", "C1", "C2", "k")):
-        ax.plot(e, gi[col], color=colour, label=f"{col}, ideal")
-        ax.plot(e, gc[col], color=colour, ls="--", label=f"{col}, clearance")
-    ax.set(xlabel="humerothoracic elevation (°)", ylabel="force of the glenoid on the humerus (N)", title="GH reaction, scapula ISB frame")
-    ax.legend(fontsize=7, ncol=2)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(folder / "gh_force.png", dpi=120)
-    plt.close(fig)
-
-    t = study.clearance.translation_mm
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4.2))
-    for col in t.columns:
-        a1.plot(e, t[col], label=col)
-    a1.set(xlabel="humerothoracic elevation (°)", ylabel="head-centre translation (mm)", title="GH translation (clearance law)")
-    a1.legend()
-    a1.grid(alpha=0.3)
-    a2.plot(t["anterior"], t["superior"], "k-")
-    a2.plot(t["anterior"].iloc[0], t["superior"].iloc[0], "go", label=f"{e[0]:.0f}°")
-    a2.plot(t["anterior"].iloc[-1], t["superior"].iloc[-1], "rs", label=f"{e[-1]:.0f}°")
-    a2.set(xlabel="anterior (mm)", ylabel="superior (mm)", title="head centre in the glenoid plane")
-    a2.set_aspect("equal", adjustable="datalim")
-    a2.legend()
-    a2.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(folder / "translation.png", dpi=120)
-    plt.close(fig)
-
-    mi, mc = study.ideal.muscle_totals_N, study.clearance.muscle_totals_N
-    top = mi.max().sort_values(ascending=False).index[:10]
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for i, m in enumerate(top):
-        ax.plot(e, mi[m], color=f"C{i}", label=m)
-        ax.plot(e, mc[m], color=f"C{i}", ls="--")
-    ax.set(xlabel="humerothoracic elevation (°)", ylabel="muscle force (N)", title="The ten strongest muscles (solid ideal, dashed clearance)")
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(folder / "muscle_forces.png", dpi=120)
-    plt.close(fig)

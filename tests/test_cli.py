@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io as text_io
 import json
 import subprocess
 import sys
@@ -11,7 +13,7 @@ import pandas as pd
 import pytest
 
 import shoulder
-from shoulder import cli, io
+from shoulder import cli, demo, io, plots
 
 
 def run(capsys, *argv):
@@ -30,10 +32,17 @@ def one_line_error(err: str, *fragments) -> str:
 
 
 @pytest.fixture(scope="module")
-def abduction_dir(tmp_path_factory):
+def abduction_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("cli") / "abduction"
-    assert cli.main(["abduction", "--rate-hz", "5", "--hand-mass-kg", "0.5", "--out", str(out)]) == 0
-    return out
+    printed = text_io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        assert cli.main(["abduction", "--rate-hz", "5", "--hand-mass-kg", "0.5", "--out", str(out)]) == 0
+    return out, printed.getvalue()
+
+
+@pytest.fixture(scope="module")
+def abduction_dir(abduction_run):
+    return abduction_run[0]
 
 
 def test_abduction_results_folder(abduction_dir, model):
@@ -44,31 +53,39 @@ def test_abduction_results_folder(abduction_dir, model):
     assert meta["results"]["clearance"]["options"]["contact"]["clearance_m"] == pytest.approx(0.0017)
     assert meta["command"].startswith("shoulder abduction --rate-hz 5")
     assert meta["versions"]["numpy"] == np.__version__
+    assert meta["format"] == "csv"
     for law in ("ideal", "clearance"):
-        for table in ("gh_force_N", "translation_mm", "muscle_forces_N", "activations"):
-            assert (abduction_dir / f"{law}_{table}.csv").is_file()
-            assert (abduction_dir / f"{law}_{table}.parquet").is_file()
-        assert (abduction_dir / f"{law}_muscle_forces_N.sto").is_file()
-    for png in ("gh_force.png", "translation.png", "muscle_forces.png"):
+        for table in ("joint/gh_force_N", "kinematics/translation_mm", "muscles/muscle_forces_N", "muscles/activations", "joint/stability"):
+            assert (abduction_dir / law / f"{table}.csv").is_file()
+    assert not [p for p in abduction_dir.rglob("*") if p.suffix in (".parquet", ".sto")]  # CSV only, by default
+    for png in plots.PLOTS:
         assert (abduction_dir / png).stat().st_size > 1000
+    top = sorted(p.name for p in abduction_dir.iterdir())
+    assert len(top) <= 20 and {"README.txt", "metadata.json", "comparison.csv", "clearance", "ideal"} <= set(top)
+    assert "joint/gh_force_N.csv" in (abduction_dir / "README.txt").read_text()
     assert not [p for p in abduction_dir.parent.iterdir() if p.name.startswith(".")]  # no temporary left
+
+
+def test_abduction_says_what_it_ran(abduction_run):
+    out, printed = abduction_run
+    lines = printed.splitlines()
+    assert lines[0] == "model    DAS4 upper limb, muscle set quental: 21 muscles in 69 bundles; subject 75 kg, 1.79 m"
+    assert lines[1].startswith("motion   shoulder.abduction(start_deg=13.0, stop_deg=109.0, duration_s=3.0, rate_hz=5.0)")
+    flat = " ".join(printed.split())
+    assert "GH laws clearance: Hertz contact F = K δ^1.5, head radius 25 mm, clearance 1.7 mm, K = 500 N/mm^1.5" in flat
+    assert "ideal: a ball joint, the head centre fixed at the glenoid centre" in flat
+    assert "options hand mass 0.5 kg, thorax contact unilateral" in flat
+    assert "solved clearance and ideal in" in flat and "clearance GH: 16 frames" in flat
+    assert f"results written to {out}" in printed and f"{out}/README.txt: what each file is, its units and frames" in printed
 
 
 def test_abduction_tables_are_the_solve(abduction_dir, model):
     motion = shoulder.abduction(rate_hz=5, model=model)
     ref = shoulder.solve(model, motion, shoulder.GH.CLEARANCE, shoulder.Options(hand_mass_kg=0.5))
-    table = pd.read_csv(abduction_dir / "clearance_gh_force_N.csv", index_col=0)
+    table = pd.read_csv(abduction_dir / "clearance" / "joint" / "gh_force_N.csv", index_col=0)
     np.testing.assert_allclose(table.to_numpy(), ref.gh_force_N.to_numpy(), rtol=1e-12, atol=1e-9)
     comparison = pd.read_csv(abduction_dir / "comparison.csv", index_col=0)
     assert comparison["elevation_deg"].iloc[[0, -1]].round(6).tolist() == [13.0, 109.0]
-
-
-def test_sto_files_open_as_opensim_storage(abduction_dir):
-    lines = (abduction_dir / "ideal_activations.sto").read_text().splitlines()
-    end = lines.index("endheader")
-    assert "inDegrees=no" in lines[:end] and lines[end + 1].split("\t")[0] == "time"
-    header = dict(x.split("=") for x in lines[1:end])
-    assert int(header["nRows"]) == len(lines) - end - 2
 
 
 def test_existing_folder_needs_force(abduction_dir, capsys):
@@ -80,11 +97,27 @@ def test_existing_folder_needs_force(abduction_dir, capsys):
 def test_solve_a_motion_file(tmp_path, model, capsys):
     motion = shoulder.abduction(rate_hz=5, model=model)
     path = io.write_motion(tmp_path / "abd.mot", motion, model)
-    code, out, _ = run(capsys, "solve", str(path), "--gh", "ideal", "--out", str(tmp_path / "res"))
+    code, out, _ = run(capsys, "solve", str(path), "--gh", "ideal", "--motion-format", "mot", "--format", "sto", "--out", str(tmp_path / "res"))
     assert code == 0, out
-    assert "ideal GH: 16 frames" in out
+    assert "ideal GH: 16 frames" in out and "GH law   ideal: a ball joint" in out
     meta = json.loads((tmp_path / "res" / "metadata.json").read_text())
-    assert meta["motion"]["source"] == str(path) and list(meta["results"]) == ["ideal"]
+    assert meta["motion"]["source"] == str(path) and list(meta["results"]) == ["ideal"] and meta["format"] == "sto"
+    # --format sto: OpenSim storage files, a time column, inDegrees=no, one row per frame
+    lines = (tmp_path / "res" / "ideal" / "muscles" / "activations.sto").read_text().splitlines()
+    end = lines.index("endheader")
+    assert "inDegrees=no" in lines[:end] and lines[end + 1].split("\t")[0] == "time"
+    header = dict(x.split("=") for x in lines[1:end])
+    assert int(header["nRows"]) == len(lines) - end - 2 == 16
+    assert (tmp_path / "res" / "ideal" / "solver" / "solver.csv").is_file()  # a text column (the QP status): CSV
+
+
+def test_parquet_without_pyarrow_is_refused_before_solving(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "pyarrow", None)  # import pyarrow raises ImportError
+    monkeypatch.setattr(shoulder.loadsharing, "solve", lambda *a, **k: pytest.fail("solved before refusing the format"))
+    code, _, err = run(capsys, "abduction", "--rate-hz", "5", "--format", "parquet", "--out", str(tmp_path / "res"))
+    assert code == 1
+    one_line_error(err, "shoulder abduction: error:", "Parquet tables need pyarrow: pip install 'shoulder[tables]'")
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_workers_option_reaches_the_solve(tmp_path, model, capsys, monkeypatch):
@@ -133,8 +166,39 @@ def test_help(capsys):
     for command in ("abduction", "solve", "view", "sweep"):
         code, out, _ = run(capsys, command, "--help")
         assert code == 0 and f"usage: shoulder {command}" in out
+        examples = out[out.index("examples:") :].splitlines()
+        assert examples[1].startswith(f"  shoulder {command} "), examples  # the epilog keeps its lines
+    code, out, _ = run(capsys, "abduction", "--help")
+    assert "--format {csv,parquet,sto}" in out and "shoulder abduction --out results/abduction" in out
     code, out, _ = run(capsys, "--help")
     assert code == 0 and "abduction" in out and "sweep" in out
+
+
+def test_version(capsys):
+    code, out, _ = run(capsys, "--version")
+    assert code == 0 and out == f"shoulder {shoulder.__version__}\n"
+
+
+def test_demo_says_what_it_ran_in_one_screen(tmp_path, capsys):
+    out = tmp_path / "results"
+    assert demo.main(["--rate-hz", "5", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    lines = printed.splitlines()
+    assert len(lines) <= 40, printed
+    assert lines[0] == f"shoulder {shoulder.__version__}: the abduction study of Quental et al. (2016), with both GH laws"
+    flat = " ".join(printed.split())
+    for fragment in (
+        "model DAS4 upper limb, muscle set quental: 21 muscles in 69 bundles; subject 75 kg, 1.79 m",
+        "shoulder.abduction(start_deg=13.0, stop_deg=109.0, duration_s=3.0, rate_hz=5.0); 16 frames at 5 Hz, 0 to 3 s",
+        "GH laws clearance: Hertz contact F = K δ^1.5, head radius 25 mm, clearance 1.7 mm, K = 500 N/mm^1.5",
+        "ideal: a ball joint", "options hand mass 0 kg", "time model loaded and calibrated in", "both laws solved in",
+        f"outputs written to {out}/", f"{out}/README.txt: what each file is", f"{out}/: 6 plots",
+        f"{out}/{{clearance/,ideal/}}: tables (csv) in kinematics/, muscles/, joint/, solver/",
+    ):  # fmt: skip
+        assert fragment in flat, fragment
+    assert (out / "README.txt").is_file() and (out / "comparison.csv").is_file()
+    if (out / "viewer.html").is_file():
+        assert f"{out}/viewer.html: open it in a browser" in flat
 
 
 def test_view(capsys, tmp_path, abduction_dir):
