@@ -67,9 +67,8 @@ def main(argv: list[str] | None = None) -> int:
     print(study.summary())
     print()
     t0 = time.perf_counter()
-    arguments = study.folder_arguments()
     command = "python -m shoulder.demo " + " ".join(sys.argv[1:] if argv is None else argv)
-    out = write_results(Path(args.out), arguments.pop("results"), force=True, command=command, **arguments)
+    out = write_results(Path(args.out), force=True, command=command, **study.folder_arguments())
     print(f"outputs  written to {out}/ in {time.perf_counter() - t0:.1f} s (all done in {time.perf_counter() - start:.1f} s):")
     for line in describe_outputs(out):
         print(f"  {line}")

@@ -78,7 +78,7 @@ _THORAX_DEPTH_M = (0.03, 0.5)  # plausible |IJ − C7|, m: outside it the declar
 def _format_of(path: Path, fmt: str | None) -> str:
     fmt = (fmt or path.suffix.lstrip(".")).lower()
     if fmt not in FORMATS:
-        raise MotionError(f"{path}: unknown motion format {fmt!r}; use a file ending in one of {', '.join('.' + f for f in FORMATS)} or pass --format")
+        raise MotionError(f"{path}: unknown motion format {fmt!r}; use a file ending in one of {', '.join('.' + f for f in FORMATS)} or give the format (format= in Python, --motion-format on the command line)")
     return fmt
 
 
