@@ -186,33 +186,47 @@ def _activations(named, folder, x, xlabel):
     _save(fig, folder, "activations.png")
 
 
+def _law_colours(named) -> dict[str, str]:
+    spare = iter(f"C{i}" for i in range(2, 10))
+    return {name: {"clearance": "C3", "ideal": "C0"}.get(name) or next(spare) for name in named}
+
+
 def _glenoid_force(named, stability, folder, x, xlabel, styles):
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(7.0, 7.4), layout="constrained")
+    fig = Figure(figsize=(7.0, 7.6), layout="constrained")
     ax = fig.subplots()
-    markers = iter("os^Dv<>" * 4)
+    colours = _law_colours(named)
+    unit = xlabel[xlabel.rindex("(") + 1 : -1]
+    marks = np.arange(np.ceil(min(x[0], x[-1]) / 20.0) * 20.0, max(x[0], x[-1]) + 1e-9, 20.0) if unit == "°" else np.linspace(x[0], x[-1], 5)
     for k, (name, r) in enumerate(named.items()):
         cap = glenoid_cap(r)
         phi = np.linspace(-np.pi, np.pi, 361)
         rim = 1e3 * cap.rim_radius_m(phi)
         if k == 0 or cap != glenoid_cap(next(iter(named.values()))):
             ax.fill(rim * np.cos(phi), rim * np.sin(phi), color="0.93", zorder=0)
-            ax.plot(rim * np.cos(phi), rim * np.sin(phi), color="0.3", lw=1.5, label="glenoid rim (ratio 1)" if k == 0 else None)
+            ax.plot(rim * np.cos(phi), rim * np.sin(phi), color="0.3", lw=1.5, label="glenoid rim (stability ratio 1)" if k == 0 else None)
         s = stability[name]
         theta, az = np.deg2rad(s["angle_deg"].to_numpy()), np.deg2rad(s["azimuth_deg"].to_numpy())
-        # where the line of the force meets the glenoid sphere, projected on the glenoid plane
+        # where the line of the force meets the glenoid sphere (radius R), projected on the glenoid plane: R sin θ
         rho = 1e3 * cap.sphere_radius_m * np.sin(np.minimum(theta, np.pi / 2))
         px, py = rho * np.cos(az), rho * np.sin(az)
-        ax.plot(px, py, color="0.2", ls=styles[name], lw=1, zorder=2)
-        points = ax.scatter(px, py, c=x, cmap="plasma", s=14, marker=next(markers), zorder=3, label=f"{name} GH joint")
-    ax.plot(0, 0, "+", color="k", ms=12, label="glenoid axis (force along it)")
+        top = 2 + 0.1 * (len(named) - k)  # the first law on top
+        ax.plot(px, py, color=colours[name], ls=styles[name], lw=1.8, label=f"{name} GH joint", zorder=top)
+        ax.plot(px[0], py[0], "o", color=colours[name], ms=6, zorder=top)
+        ax.plot(px[-1], py[-1], "s", color=colours[name], ms=6, zorder=top)
+        for m in marks:
+            j = int(np.argmin(np.abs(x - m)))
+            ax.plot(px[j], py[j], ".", color="k", ms=5, zorder=3)
+            if k == 0:
+                ax.annotate(f"{m:.0f}{unit if unit == '°' else ' ' + unit}", (px[j], py[j]), xytext=(7, -4), textcoords="offset points", fontsize=8)
+    ax.plot([], [], "o", color="0.4", label=f"start ({x[0]:.0f}{unit}); square: end ({x[-1]:.0f}{unit})")
+    ax.plot(0, 0, "+", color="k", ms=12, label="glenoid axis (a force along it)")
     ax.set_aspect("equal")
     ax.set(xlabel="anterior (mm)", ylabel="superior (mm)",
-           title="Where the GH force's line meets the glenoid\n(face-on, native rim; the contact point of a frictionless joint)")  # fmt: skip
+           title=f"Where the GH force's line meets the glenoid, face-on\n(native rim; dots every {'20°' if unit == '°' else 'quarter of the motion'} of {xlabel.split(' (')[0]})")  # fmt: skip
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="lower right")
-    fig.colorbar(points, ax=ax, label=xlabel, shrink=0.8)
     _save(fig, folder, "glenoid_force.png")
 
 
@@ -225,7 +239,7 @@ def _stability(stability, folder, x, xlabel, styles):
     for name, s in stability.items():
         ratio = s["stability_ratio"].to_numpy(float)
         finite = np.where(np.isfinite(ratio), ratio, np.nan)
-        ax.plot(x, finite, color="C3" if name == "clearance" else "C0", ls=styles[name], label=f"{name} GH joint")
+        ax.plot(x, finite, color=_law_colours(stability)[name], ls=styles[name], label=f"{name} GH joint")
         top = max(top, 1.05 * np.nanmax(finite) if np.isfinite(finite).any() else top)
     ax.axhline(1.0, color="k", lw=1, ls=":", label="glenoid rim: the force leaves the cap")
     ax.set(xlabel=xlabel, ylabel="stability ratio tan θ / tan α (1)", ylim=(0, top), title="GH stability: the force's angle to the glenoid axis over the rim's")
