@@ -60,7 +60,7 @@ FILES: tuple[FileDoc, ...] = (
     FileDoc("", "translation.png", "head-centre translation from the glenoid centre, and its path in the glenoid plane", "mm", ISB_SCAPULA),
     FileDoc("", "muscle_forces.png", "the ten strongest muscles (sum of their bundles)", "N"),
     FileDoc("", "activations.png", "heat map of each muscle's activation (its most activated bundle) over the motion", "0-1"),
-    FileDoc("", "glenoid_force.png", "where the GH force's line meets the glenoid, seen face-on, inside the glenoid rim",
+    FileDoc("", "glenoid_force.png", "where the GH force's line meets the glenoid, seen face-on, with the glenoid rim",
             "mm", GLENOID_FACE),  # fmt: skip
     FileDoc("", "stability.png", "stability ratio of the GH force over the motion: tan θ / tan α, 1 at the glenoid rim", "1"),
     FileDoc("", "comparison", "per frame: elevation, GH force of both laws and their difference, largest bundle "
