@@ -31,7 +31,7 @@ from shoulder.viewer.glenoid import (
     default_geometry,
     pressure_frames,
 )
-from shoulder.viewer.html import page, to_html, write_page
+from shoulder.viewer.html import page, page_writer, to_html, write_page
 from shoulder.viewer.meshes import TriangleMesh, cluster_decimate, display_mesh
 from shoulder.viewer.poses import Poses, segment_poses
 from shoulder.viewer.protocol import (
@@ -58,6 +58,6 @@ __all__ = [
     "Closeup", "DEFAULT_VIEW", "Layout", "NO_FIELD_COLOUR", "NO_FIELD_RIM_COLOUR", "PRESSURE_LIFT_M", "PRESSURE_MAX_MPA",
     "PRESSURE_STOPS", "Poses", "PressureFrames", "RIM_COLOUR", "ROOT", "SceneFrames", "TriangleMesh", "VIEWS_M", "Viewer",
     "activation_colour", "closeup_frames", "cluster_decimate", "default_geometry", "display_mesh", "frame_indices",
-    "object_commands", "page", "pressure_colour", "pressure_frames", "scene_commands", "scene_frames", "scene_paths",
+    "object_commands", "page", "page_writer", "pressure_colour", "pressure_frames", "scene_commands", "scene_frames", "scene_paths",
     "scenes_of", "segment_poses", "to_html", "urdf_visuals", "view", "view_commands", "wrap_arcs", "write_page",
 ]  # fmt: skip

@@ -246,3 +246,13 @@ def write_page(model, results, path, **options) -> Path:
         raise ValueError("write_page needs at least one Results")
     first, *others = named
     return to_html(model, first, path, compare=others or None, **options)
+
+
+def page_writer(**options):
+    """A ``page(results_by_name, path)`` for :func:`shoulder.io.write_results`: :func:`write_page` with ``options``."""
+
+    def page(named, path):
+        first = next(iter(named.values()))
+        return write_page(first.model, named, path, **options)
+
+    return page
