@@ -43,7 +43,9 @@ chromium:
 demo: venv
 	$(PY) -m shoulder.demo
 
+# lint-imports checks the layers of docs/design.md (the contracts in pyproject.toml) before the tests run.
 test: venv chromium
+	$(VENV)/bin/lint-imports --no-cache
 	$(PY) -m pytest
 
 # Both benchmarks run even when the first misses a target; the exit status says whether any did.

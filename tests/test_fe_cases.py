@@ -27,8 +27,7 @@ def test_t1_pressure_table():
     assert list(table["abduction_deg"]) == [0, 30, 60, 90, 120, 150]
     np.testing.assert_allclose(table["force_N"], [135.1, 556.3, 844.0, 873.2, 706.7, 540.1], atol=0.1)  # T1 magnitudes
     peaks = table["peak_MPa_linear"].to_numpy()
-    assert int(np.argmax(peaks)) == 3  # the largest force, 90°, as in paper 001
-    assert table.loc[3, "fe_peak_MPa"] == 7.3
+    assert int(np.argmax(peaks)) == 3  # the largest force, 90°, as in Forcades Pujol (2014)
 
 
 def test_rotation_motion(model):

@@ -75,14 +75,17 @@ def clearance(model, motion):
 
 
 def test_ideal_balances_every_frame(ideal):
-    assert ideal.residual.max() <= 1e-6
+    """Not the QP's own residual (solve raises above it): RNEA run with every solved force applied to the bodies,
+    an independent computation of the same equilibrium, leaves nothing but the GH force."""
+    assert ideal.rnea_residual.max() <= 1e-6
     assert np.all(ideal.activations >= -1e-7) and np.all(ideal.activations <= 1 + 1e-7)  # bounds to solver tolerance
     assert np.all(ideal.thorax_forces_N >= -1e-9)  # unilateral by default
     assert np.all(ideal.conoid_N >= -1e-9)
 
 
 def test_clearance_balances_every_frame(clearance):
-    assert clearance.residual.max() <= 1e-6
+    """As for the ideal law: RNEA with the solved forces (and the Hertz force at the solved head position) balances."""
+    assert clearance.rnea_residual.max() <= 1e-6
     assert np.all(clearance.iterations >= 2)
 
 
@@ -102,9 +105,19 @@ def test_contact_table_reports_the_penetration(clearance):
     assert np.all(c["penetration_mm"] > 0) and np.all(clearance.solver["status"] == "PROXQP_SOLVED")
 
 
-def test_gh_translation_is_the_free_flyer_translation(clearance, model):
-    gh = model.joints["gh"]
-    np.testing.assert_array_equal(clearance.q[:, gh.idx_q : gh.idx_q + 3], clearance.translation_body_m)
+def test_gh_translation_is_where_pinocchio_puts_the_head(clearance, model):
+    """The reported translation is the head centre's position relative to the glenoid centre, in the scapula's
+    axes, as Pinocchio's forward kinematics of the solved configurations places the two."""
+    import pinocchio as pin
+
+    pm, pd = model.pin_model, model.create_data().pin_data
+    j = pm.getJointId("gh")
+    for k in range(0, clearance.motion.n_frames, 7):
+        pin.forwardKinematics(pm, pd, clearance.q[k])
+        socket = pd.oMi[pm.parents[j]] * pm.jointPlacements[j]  # the glenoid centre, in the scapula's axes
+        d = socket.rotation.T @ (pd.oMi[j].translation - socket.translation)
+        np.testing.assert_allclose(d, clearance.translation_body_m[k], rtol=0, atol=1e-15)
+        assert 1e-3 < np.linalg.norm(d) < 5e-3  # the head has moved (clearance 1.7 mm plus the Hertz approach)
 
 
 def test_two_laws_give_similar_forces(model, ideal, clearance):
@@ -238,16 +251,18 @@ def test_spherical_joints_transmit_no_moment(ideal):
 
 
 def test_export_writes_every_table(ideal, tmp_path):
-    from shoulder.io.results_folder import write_tables
-
-    write_tables(ideal, tmp_path, format="csv")
-    write_tables(ideal, tmp_path, format="parquet")
+    """Every table of a solve goes into the law's folder and reads back (Parquet to rounding; CSV exists)."""
     import pandas as pd
 
-    for name in ideal.tables():
-        back = pd.read_parquet(tmp_path / f"ideal_{name}.parquet")
-        pd.testing.assert_frame_equal(back, ideal.tables()[name], check_exact=False, rtol=1e-12)
-        assert (tmp_path / f"ideal_{name}.csv").stat().st_size > 0
+    from shoulder.io.results_folder import law_tables, write_results
+    from shoulder.io.results_layout import law_kind
+
+    csv = write_results(tmp_path / "csv", ideal, plots=False)
+    parquet = write_results(tmp_path / "parquet", ideal, plots=False, format="parquet")
+    for name, table in law_tables(ideal).items():
+        back = pd.read_parquet(parquet / "ideal" / law_kind(name) / f"{name}.parquet")
+        pd.testing.assert_frame_equal(back, table, check_exact=False, rtol=1e-12)
+        assert (csv / "ideal" / law_kind(name) / f"{name}.csv").stat().st_size > 0
 
 
 def test_joint_reactions_balance_each_distal_subtree(model):

@@ -35,7 +35,8 @@ import numpy as np
 from shoulder.kernels import build as _build_native
 from shoulder.kernels import wrapping
 from shoulder.errors import NativeFallbackWarning
-from shoulder.kernels.wrapping import SURFACE_TOL, EllipsoidState, WrapResult, _per_row, _rows, _sides
+from shoulder.kernels.ellipsoid_wrap import EllipsoidState
+from shoulder.kernels.wrap_common import SURFACE_TOL, WrapResult, _per_row, _rows, _sides
 
 __all__ = [
     "available", "library", "wrap_sphere", "wrap_cylinder", "wrap_ellipsoid", "HillKernel", "hill_constants",

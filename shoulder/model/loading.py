@@ -96,35 +96,12 @@ def load_model(
 
     pin_model, joints = build_pin_model(urdf_file, data_file, raw["joints"], s_len, s_mass)
 
-    def point(entry, what) -> Point:
-        body = entry["body"]
-        if body not in BODIES:
-            raise DataFileError(f"{data_file}: {what} is fixed in unknown body {body!r}")
-        return Point(body=body, position=frozen(np.asarray(entry["position"], float) * s_len))
-
-    landmarks = {name: point(raw["markers"][name], f"marker {name!r}") for name in LANDMARKS}
-    st = raw["scapulothoracic"]
-    if st["ellipsoid"].get("body") != "thorax":
-        raise DataFileError(f"{data_file}: the scapulothoracic ellipsoid must be fixed in the thorax, not {st['ellipsoid'].get('body')!r}")
-    thorax = Ellipsoid(
-        body=st["ellipsoid"]["body"],
-        centre=frozen(np.asarray(st["ellipsoid"]["centre"], float) * s_len),
-        radii=frozen(np.asarray(st["ellipsoid"]["radii"], float) * s_len),
-    )
-    contacts = {name: point(st["contact_points"][name], f"contact point {name!r}") for name in ("TS", "AI")}
-    conoid = {
-        body: Point(body=body, position=frozen(np.asarray(raw["conoid"][body], float) * s_len))
-        for body in ("clavicle", "scapula")
-    }
-
-    frames = {f"{n}": p for n, p in landmarks.items()}
-    frames.update({f"{n}_contact": p for n, p in contacts.items()})
-    frames.update({f"conoid_{b}": p for b, p in conoid.items()})
-    for name, p in frames.items():
+    points = _points(raw, data_file, s_len)
+    for name, p in points["frames"].items():
         add_point_frame(pin_model, name, p.body, pin.SE3(np.eye(3), p.position))
     hand = hand_point(pin_model, raw, data_file, s_len)
     add_point_frame(pin_model, "hand", "radius", pin.SE3(np.eye(3), hand))
-    isb = isb_frames(pin_model, landmarks)
+    isb = isb_frames(pin_model, points["landmarks"])
     for body, placement in isb.items():
         add_point_frame(pin_model, f"{body}_isb", body, placement)
 
@@ -145,10 +122,10 @@ def load_model(
         length_scale=s_len,
         mass_scale=s_mass,
         joints=MappingProxyType(joints),
-        landmarks=MappingProxyType(landmarks),
-        thorax=thorax,
-        contact_points=MappingProxyType(contacts),
-        conoid=MappingProxyType(conoid),
+        landmarks=MappingProxyType(points["landmarks"]),
+        thorax=points["thorax"],
+        contact_points=MappingProxyType(points["contacts"]),
+        conoid=MappingProxyType(points["conoid"]),
         isb_frames=MappingProxyType(isb),
         urdf_path=urdf_file,
         data_path=data_file,
@@ -162,6 +139,33 @@ def load_model(
     if calibration_file is not None:
         muscle_set = read_calibration(calibration_file, muscle_set, length_scale=s_len)
     return dataclasses.replace(model, muscle_set=muscle_set)
+
+
+def _points(raw: dict, data_file: Path, s_len: float) -> dict:
+    """The landmarks, thorax ellipsoid, scapular contact points and conoid ends of the data file, scaled, and the
+    frames they become (by name)."""
+
+    def point(entry, what) -> Point:
+        body = entry["body"]
+        if body not in BODIES:
+            raise DataFileError(f"{data_file}: {what} is fixed in unknown body {body!r}")
+        return Point(body=body, position=frozen(np.asarray(entry["position"], float) * s_len))
+
+    landmarks = {name: point(raw["markers"][name], f"marker {name!r}") for name in LANDMARKS}
+    st = raw["scapulothoracic"]
+    if st["ellipsoid"].get("body") != "thorax":
+        raise DataFileError(f"{data_file}: the scapulothoracic ellipsoid must be fixed in the thorax, not {st['ellipsoid'].get('body')!r}")
+    thorax = Ellipsoid(
+        body=st["ellipsoid"]["body"],
+        centre=frozen(np.asarray(st["ellipsoid"]["centre"], float) * s_len),
+        radii=frozen(np.asarray(st["ellipsoid"]["radii"], float) * s_len),
+    )
+    contacts = {name: point(st["contact_points"][name], f"contact point {name!r}") for name in ("TS", "AI")}
+    conoid = {body: Point(body=body, position=frozen(np.asarray(raw["conoid"][body], float) * s_len)) for body in ("clavicle", "scapula")}
+    frames = {f"{n}": p for n, p in landmarks.items()}
+    frames.update({f"{n}_contact": p for n, p in contacts.items()})
+    frames.update({f"conoid_{b}": p for b, p in conoid.items()})
+    return {"landmarks": landmarks, "thorax": thorax, "contacts": contacts, "conoid": conoid, "frames": frames}
 
 
 def _muscle_file(muscles) -> Path | None:
