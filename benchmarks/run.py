@@ -200,6 +200,8 @@ def bench_stability_pressure(model, frames: int = 100) -> dict:
     """Stability and contact pressure of a 100-frame clearance study, as a fraction of its solve time."""
     import shoulder
     from shoulder import loadsharing as ls
+    from shoulder.analysis.pressure import pressure_for_results
+    from shoulder.analysis.stability import stability_for_results
 
     motion = shoulder.abduction(model=model, duration_s=3.0, rate_hz=(frames - 1) / 3.0)
     t0 = time.perf_counter()
@@ -208,8 +210,8 @@ def bench_stability_pressure(model, frames: int = 100) -> dict:
     samples = []
     for _ in range(3):
         t0 = time.perf_counter()
-        res.stability
-        res.pressure
+        stability_for_results(model, res)
+        pressure_for_results(model, res)
         samples.append(time.perf_counter() - t0)
     extra = statistics.median(samples)
     return {"stability_pressure_s": extra, "clearance_100_frames_s": t_solve, "stability_pressure_fraction": extra / t_solve}
