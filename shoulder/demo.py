@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"shoulder {__version__}: the abduction study of Quental et al. (2016), with both GH laws")
     print("\n".join(run_lines(named)))
     workers = workers_used(study.clearance)
-    print(f"time     model loaded and calibrated in {loaded:.1f} s; both laws solved in {solved:.1f} s "
+    print(f"time     model loaded (with its stored calibration) in {loaded:.2f} s; both laws solved in {solved:.1f} s "
           f"({1e3 * solved / (2 * n):.2f} ms per frame and law, {workers} worker{'s' * (workers != 1)})")  # fmt: skip
     res = constraint_residuals(model, model.create_data(), study.motion)
     print(
