@@ -194,7 +194,7 @@ def test_demo_says_what_it_ran_in_one_screen(tmp_path, capsys):
         "model DAS4 upper limb, muscle set quental: 21 muscles in 69 bundles; subject 75 kg, 1.79 m",
         "shoulder.abduction(start_deg=13.0, stop_deg=109.0, duration_s=3.0, rate_hz=5.0); 16 frames at 5 Hz, 0 to 3 s",
         "GH laws clearance: Hertz contact F = K δ^1.5, head radius 25 mm, clearance 1.7 mm, K = 500 N/mm^1.5",
-        "ideal: a ball joint", "options hand mass 0 kg", "time model loaded and calibrated in", "both laws solved in",
+        "ideal: a ball joint", "options hand mass 0 kg", "time model loaded (with its stored calibration) in", "both laws solved in",
         f"outputs written to {out}/", f"{out}/README.txt: what each file is", f"{out}/: 6 plots",
         f"{out}/{{clearance/,ideal/}}: tables (csv) in kinematics/, muscles/, joint/, solver/",
     ):  # fmt: skip
