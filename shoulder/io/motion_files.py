@@ -31,7 +31,13 @@ import pinocchio as pin
 
 from shoulder.errors import GeometryError, MotionError, ShoulderError
 from shoulder.io.angle_tables import parse_numbers, read_angles_csv, write_angles_csv
-from shoulder.kinematics import ANGLE_NAMES, Motion, joint_angles, motion_from_angles
+from shoulder.kinematics import (
+    ANGLE_NAMES,
+    Motion,
+    girdle_rhythm,
+    joint_angles,
+    motion_from_angles,
+)
 from shoulder.math.landmarks import (
     clavicle_frame,
     humerus_frame,
@@ -595,8 +601,6 @@ def angles_from_landmarks(model: Model, positions: Mapping[str, np.ndarray], *, 
     if isinstance(clavicle_axial_rotation, str):
         if clavicle_axial_rotation != "rhythm":
             raise ValueError(f"clavicle_axial_rotation={clavicle_axial_rotation!r}: use 'rhythm' or an angle in degrees")
-        from shoulder.kinematics import girdle_rhythm
-
         axial = girdle_rhythm(-hum[:, 1])[0][:, ANGLE_NAMES.index("clavicle_z")]
     else:
         axial = np.full(n, np.deg2rad(float(clavicle_axial_rotation)))

@@ -21,8 +21,8 @@ from typing import Mapping
 
 import numpy as np
 
-from shoulder.joint.glenoid import NATIVE, GlenoidCap
 from shoulder.analysis.stability import stability_for_results
+from shoulder.joint.glenoid import NATIVE, GlenoidCap
 from shoulder.kinematics.angles import humerothoracic_angles_deg
 from shoulder.loadsharing import Results
 

@@ -10,9 +10,10 @@ import textwrap
 from pathlib import Path
 from typing import Mapping
 
-from shoulder.loadsharing import GH, Options, Results
-from shoulder.model.model import Model
 from shoulder.kinematics.motion import Motion
+from shoulder.loadsharing import GH, Options, Results
+from shoulder.loadsharing.parallel import segments, worker_count
+from shoulder.model.model import Model
 
 __all__ = ["describe_law", "describe_model", "describe_motion", "describe_options", "describe_outputs", "run_lines", "workers_used"]
 
@@ -66,8 +67,6 @@ def describe_options(options: Options) -> str:
 
 def workers_used(results: Results) -> int:
     """How many processes solved the motion's segments (loadsharing's own rule: options, cores, segments)."""
-    from shoulder.loadsharing.parallel import segments, worker_count
-
     return worker_count(results.options, len(segments(results.motion.n_frames)))
 
 

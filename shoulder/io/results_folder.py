@@ -34,11 +34,15 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from shoulder import __version__
+from shoulder.analysis.stability import stability_for_results
 from shoulder.errors import ShoulderError
 from shoulder.io.motion_files import write_sto
+from shoulder.io.plots import write_plots
+from shoulder.io.report import run_lines
+from shoulder.io.results_layout import FORMATS, law_kind, readme
 from shoulder.kinematics.angles import humerothoracic_angles_deg
 from shoulder.loadsharing import Results
-from shoulder.io.results_layout import FORMATS, law_kind, readme
 
 __all__ = ["PACKAGES", "check_format", "jsonable", "law_tables", "package_versions", "write_results"]
 
@@ -98,8 +102,6 @@ def law_tables(results: Results) -> dict[str, object]:
     """Every table of one law's folder, by name: ``Results.tables()``, the motion's angles, the
     humerothoracic angles and the GH stability (DataFrames indexed by ``time_s``)."""
     import pandas as pd
-
-    from shoulder.analysis.stability import stability_for_results
 
     model, motion = results.model, results.motion
     index = pd.Index(results.t, name="time_s")
@@ -217,8 +219,6 @@ def write_results(
             _write_table(tmp / stem, table, table_format, stem)
         if plots:
             try:
-                from shoulder.io.plots import write_plots
-
                 write_plots(named, tmp)
             except ImportError:
                 skipped.append("plots (pip install matplotlib)")
@@ -236,9 +236,6 @@ def write_results(
 
 
 def _readme_header(named: Mapping[str, Results], meta: Mapping) -> list[str]:
-    from shoulder import __version__
-    from shoulder.io.report import run_lines
-
     return [
         f"shoulder results, written {meta['created_utc']} by shoulder {__version__}",
         f"command  {meta['command']}",
