@@ -28,6 +28,14 @@ class JointRangeError(MotionError):
     """A joint angle of a motion lies outside that joint's range."""
 
 
+class MarkerMapError(MotionError):
+    """A marker map is malformed, or does not fit the model or the marker file (names the file and label)."""
+
+
+class UndeterminedCoordinateWarning(UserWarning):
+    """Inverse kinematics holds coordinates that no mapped marker determines (names them and their values)."""
+
+
 class ConstraintError(ShoulderError, RuntimeError):
     """A pose cannot satisfy the model's constraints (the scapula cannot reach the thorax)."""
 

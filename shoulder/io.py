@@ -47,6 +47,7 @@ __all__ = [
     "landmark_trajectories",
     "lowpass",
     "motion_from_markers",
+    "read_marker_file",
     "read_markers",
     "read_motion",
     "write_markers",
@@ -341,6 +342,38 @@ def read_markers(path: str | Path, *, format: str | None = None) -> Markers:
     landmark's name. Raises :class:`MotionError` for a missing landmark, a missing or NaN
     coordinate (naming the marker and the frame), unknown units, or a truncated file.
     """
+    raw = read_marker_file(path, format=format)
+    path, t, named = Path(raw.source), raw.t, raw.positions_m
+    missing = [n for n in LANDMARKS if n != "GH" and n not in named]
+    if missing:
+        raise MotionError(f"{path}: marker(s) {', '.join(missing)} missing; the file has {', '.join(named) or 'no markers'}, and needs {', '.join(LANDMARKS[:-1])} (GH optional)")
+    out = {}
+    for name in LANDMARKS:
+        if name not in named:
+            continue
+        xyz = named[name]
+        bad = ~np.isfinite(xyz).all(axis=1)
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise MotionError(f"{path}: marker {name} is missing or NaN at frame {k} (t = {t[k]:.4g} s) and {int(bad.sum()) - 1} other frame(s); fill the gaps before reading the motion")
+        out[name] = xyz
+    depth = float(np.median(np.linalg.norm(out["IJ"] - out["C7"], axis=1)))
+    lo, hi = _THORAX_DEPTH_M
+    if not lo <= depth <= hi:
+        raise MotionError(f"{path}: with the file's declared units the IJ-C7 distance is {depth:.4g} m, not a human thorax ({lo}-{hi} m); check the units of the file")
+    if len(t) > 1 and np.any(np.diff(t) <= 0):
+        k = int(np.argmax(np.diff(t) <= 0)) + 1
+        raise MotionError(f"{path}: time does not increase at frame {k} (t = {t[k]:.6g} s)")
+    return Markers(t=t, positions_m=out, rate_hz=raw.rate_hz, source=str(path))
+
+
+def read_marker_file(path: str | Path, *, format: str | None = None) -> Markers:
+    """Every trajectory of a .trc or .c3d file, in metres, gaps kept as NaN.
+
+    Labels lose a subject prefix (``Subject:IJ`` becomes ``IJ``; the first of two equal names
+    is kept). Unlike :func:`read_markers`, no label is required and nothing is checked beyond
+    the file's structure and units; :mod:`shoulder.markermap` maps the labels to model markers.
+    """
     path = Path(path)
     fmt = _format_of(path, format)
     if not path.is_file():
@@ -354,31 +387,10 @@ def read_markers(path: str | Path, *, format: str | None = None) -> Markers:
     unit = units.strip().lower()
     if unit not in _UNITS_M:
         raise MotionError(f"{path}: unknown marker units {units!r}; expected one of {', '.join(_UNITS_M)}")
-    scale = _UNITS_M[unit]
     named = {}
     for label, xyz in positions.items():
-        named.setdefault(label.split(":")[-1].strip(), xyz)
-    missing = [n for n in LANDMARKS if n != "GH" and n not in named]
-    if missing:
-        raise MotionError(f"{path}: marker(s) {', '.join(missing)} missing; the file has {', '.join(named) or 'no markers'}, and needs {', '.join(LANDMARKS[:-1])} (GH optional)")
-    out = {}
-    for name in LANDMARKS:
-        if name not in named:
-            continue
-        xyz = named[name] * scale
-        bad = ~np.isfinite(xyz).all(axis=1)
-        if bad.any():
-            k = int(np.argmax(bad))
-            raise MotionError(f"{path}: marker {name} is missing or NaN at frame {k} (t = {t[k]:.4g} s) and {int(bad.sum()) - 1} other frame(s); fill the gaps before reading the motion")
-        out[name] = xyz
-    depth = float(np.median(np.linalg.norm(out["IJ"] - out["C7"], axis=1)))
-    lo, hi = _THORAX_DEPTH_M
-    if not lo <= depth <= hi:
-        raise MotionError(f"{path}: with the declared units {units!r} the IJ-C7 distance is {depth:.4g} m, not a human thorax ({lo}-{hi} m); check the units of the file")
-    if len(t) > 1 and np.any(np.diff(t) <= 0):
-        k = int(np.argmax(np.diff(t) <= 0)) + 1
-        raise MotionError(f"{path}: time does not increase at frame {k} (t = {t[k]:.6g} s)")
-    return Markers(t=t, positions_m=out, rate_hz=float(rate), source=str(path))
+        named.setdefault(label.split(":")[-1].strip(), xyz * _UNITS_M[unit])
+    return Markers(t=t, positions_m=named, rate_hz=float(rate), source=str(path))
 
 
 def _read_trc(path: Path):

@@ -176,6 +176,8 @@ class Model:
     muscle_set: "MuscleSet | None" = None
     p_radius_hand: np.ndarray = field(default_factory=lambda: _frozen(np.zeros(3)))
     calibration: "Calibration | None" = None
+    markers: Mapping[str, Point] = field(default_factory=lambda: MappingProxyType({}))
+    """Markers added by the user (``shoulder.markerset.with_markers``), positions scaled to the subject."""
 
     @cached_property
     def body_joint_ids(self) -> tuple[int, ...]:
