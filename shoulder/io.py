@@ -92,11 +92,16 @@ def read_motion(
     clavicle_axial_rotation: str | float = "rhythm",
     elbow_flexion_deg: float = 0.0,
     forearm_pronation_deg: float = 90.0,
+    markers=None,
+    hold=None,
 ) -> Motion:
     """A motion from a file of any of :data:`FORMATS` (chosen by ``format`` or the suffix).
 
     ``cutoff_hz``, ``clavicle_axial_rotation``, ``elbow_flexion_deg`` and
     ``forearm_pronation_deg`` apply to marker files only (see :func:`motion_from_markers`).
+    With ``markers`` (a marker map file or :class:`shoulder.markermap.MarkerMap`), a marker
+    file is solved by inverse kinematics instead (:func:`shoulder.ik.solve_marker_file`, which
+    takes ``cutoff_hz`` and ``hold``); without it the labels must be the landmarks' own names.
 
     Raises
     ------
@@ -112,6 +117,10 @@ def read_motion(
         return read_angles_csv(path, model)
     if fmt in ("mot", "sto"):
         return read_mot(path, model)
+    if markers is not None:
+        from .ik import solve_marker_file
+
+        return solve_marker_file(path, model, markers, format=fmt, cutoff_hz=cutoff_hz, hold=hold).motion
     markers = read_markers(path, format=fmt)
     return motion_from_markers(
         model, markers, cutoff_hz=cutoff_hz, clavicle_axial_rotation=clavicle_axial_rotation,
