@@ -89,6 +89,9 @@ def _parser() -> _Parser:
     s.add_argument("motion_file", type=Path, metavar="MOTION_FILE")
     s.add_argument("--format", choices=("csv", "mot", "sto", "trc", "c3d"), help="file format (default: from the suffix)")
     s.add_argument("--cutoff-hz", type=_cutoff, default=6.0, metavar="HZ", help="marker low-pass cut-off, Hz, or 'none' (default 6; marker files only)")
+    s.add_argument("--markers", type=Path, metavar="MAP.toml", help="marker map: solve a .trc/.c3d by inverse kinematics (file labels -> model markers)")
+    s.add_argument("--hold", action="append", default=[], metavar="NAME=DEG", help="hold a coordinate the markers do not determine (elbow_flexion, forearm_pronation, clavicle_axial_rotation; degrees, or 'rhythm')")
+    s.add_argument("--max-gap-s", type=_non_negative, default=0.1, metavar="S", help="longest marker gap interpolated where the pose needs it, s (default 0.1)")
     common(s)
 
     v = sub.add_parser("view", help="open a results folder in the viewer", description="Show a results folder in the 3-D viewer.")
@@ -196,14 +199,29 @@ def _solve(args, command) -> int:
 
     _check_out(args)
     model = load_model(muscles=args.muscles)
-    motion = read_motion(args.motion_file, model, format=args.format, cutoff_hz=args.cutoff_hz)
+    ik = None
+    if args.markers is not None:
+        from .ik_output import solve_for_cli
+
+        ik = solve_for_cli(args, model)
+        motion = ik.motion
+    elif args.hold:
+        raise ShoulderError("--hold needs --markers (a marker map): it holds coordinates of the inverse kinematics")
+    else:
+        motion = read_motion(args.motion_file, model, format=args.format, cutoff_hz=args.cutoff_hz)
     results = _solve_all(model, motion, args)
     if args.out is not None:
         parameters = {
             "motion_file": str(args.motion_file), "format": args.format or args.motion_file.suffix.lstrip("."),
             "cutoff_hz": args.cutoff_hz, "hand_mass_kg": args.hand_mass_kg, "muscles": args.muscles, "gh": args.gh,
         }  # fmt: skip
-        write_results(args.out, results, parameters=parameters, command=command, force=args.force)
+        extra = {}
+        if ik is not None:
+            from .ik_output import results_folder_parts
+
+            more, extra, plots = results_folder_parts(ik, model, results)
+            parameters.update(more)
+        write_results(args.out, results, parameters=parameters, command=command, force=args.force, extra_tables=extra, **({"plots": plots} if ik is not None else {}))
     _report(results, args.out)
     return 0
 

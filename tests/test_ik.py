@@ -391,3 +391,45 @@ def test_abduction_to_155_degrees(model):
     err = rotation_errors_deg(model, motion.q, res.motion.q)
     assert err["scapula"][1] < 2.0 and err["humerus"][1] < 1.0, err
     assert np.abs(np.diff(res.q, axis=0)).max() < 0.05  # no jump between frames
+
+
+def test_command_line_solve_writes_the_inverse_kinematics(tmp_path, model, capsys):
+    """`shoulder solve trial.trc --markers map.toml --hold elbow_flexion=0 --gh clearance --out DIR`."""
+    import json
+
+    from shoulder.cli import main
+
+    motion = elevation_motion(model, 100.0, duration_s=0.6, rate_hz=50.0)
+    A = np.asarray(model.isb_frames["thorax"].rotation)
+    labels = ["IJ", "CentIJC7", "CentPXT8", "AC", "AA", "TS", "AI", "EL", "EM"]
+    markers = trial(model, motion, NINE, noise_m=1e-3, R=A.T, o=-A.T @ model.landmarks["IJ"].position, labels=labels)
+    io.write_markers(tmp_path / "trial.trc", markers.positions_m, markers.t)
+    (tmp_path / "map.toml").write_text("[markers]\n" + "".join(f'{lab} = "{n}"\n' for lab, n in zip(labels, NINE)) + "[weights]\nAA = 2.0\n")
+    out = tmp_path / "out"
+    code = main(["solve", str(tmp_path / "trial.trc"), "--markers", str(tmp_path / "map.toml"), "--hold", "elbow_flexion=0",
+                 "--hold", "forearm_pronation=90", "--hold", "clavicle_axial_rotation=rhythm", "--gh", "clearance",
+                 "--out", str(out), "--no-progress", "--workers", "1"])  # fmt: skip
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    assert "warning" not in captured.err and "RMS residual" in captured.out
+    import pandas as pd
+
+    residuals = pd.read_csv(out / "ik_residuals_mm.csv", index_col="time_s")
+    assert list(residuals.columns) == labels and len(residuals) == len(motion.t)
+    assert 0.5 < np.sqrt(np.nanmean(residuals.to_numpy() ** 2)) < 2.5
+    meta = json.loads((out / "metadata.json").read_text())["parameters"]["inverse_kinematics"]
+    assert meta["marker_map"]["weights"]["AA"] == 2.0 and meta["held"]["elbow_flexion"] == 0.0 and meta["cutoff_hz"] == 6.0
+    back = shoulder.read_motion(out / "ik_coordinates.mot", model)
+    assert np.abs(back.angles - shoulder.read_angles_csv(out / "ik_angles.csv", model).angles).max() < 1e-9
+    assert (out / "ik_residuals.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("hold, match", [("elbow=0", "NAME=DEG with NAME one of"), ("elbow_flexion=ten", "'ten' is not an angle")])
+def test_command_line_bad_hold(tmp_path, hold, match, capsys):
+    from shoulder.cli import main
+
+    (tmp_path / "t.trc").write_text("x")
+    (tmp_path / "m.toml").write_text('[markers]\naa = "AA"\n')
+    assert main(["solve", str(tmp_path / "t.trc"), "--markers", str(tmp_path / "m.toml"), "--hold", hold, "--muscles", "quental"]) == 1
+    err = capsys.readouterr().err
+    assert "--hold" in err and match in err
