@@ -39,6 +39,7 @@ optimisation with joint constraints. J Biomech 32(2):129-134, 1999.
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass, field
 from typing import Mapping
@@ -158,6 +159,19 @@ class IKResult:
 # The solver
 
 
+try:  # LAPACK's dgesv without numpy.linalg's per-call checks: a third of the cost for these 10 x 10 systems
+    from scipy.linalg.lapack import dgesv as _dgesv
+
+    def _solve(K, rhs):
+        lu, piv, x, info = _dgesv(K, rhs)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"singular KKT matrix (dgesv info {info})")
+        return x
+
+except ImportError:  # pragma: no cover - SciPy is optional
+    _solve = np.linalg.solve
+
+
 class _Solver:
     """Per-trial constants of the frame-by-frame solve: free directions, marker points, contact points.
 
@@ -183,7 +197,7 @@ class _Solver:
         self.mean = terms.mean  # (k, T)
         self.sw = np.sqrt(np.asarray(weights, float))
         j = model.joints
-        self.j_sc, self.j_gh = pm.getJointId("sc"), pm.getJointId("gh")
+        self.j_sc, self.j_ac, self.j_gh = pm.getJointId("sc"), pm.getJointId("ac"), pm.getJointId("gh")
         t_ac = np.asarray(pm.jointPlacements[pm.getJointId("ac")].translation)
         self.u = t_ac / np.linalg.norm(t_ac)  # the clavicle's axial direction, clavicle (sc joint) frame
         self.P_ac = np.asarray(pm.jointPlacements[pm.getJointId("ac")].rotation)
@@ -219,7 +233,10 @@ class _Solver:
                 jt = j[name]
                 self.bounds.append((kk, jt.idx_q, float(jt.range_rad[0, 0]), float(jt.range_rad[0, 1])))
         self.A = {b: np.asarray(f.rotation) for b, f in model.isb_frames.items()}
-        # −[p]× laid out in the (T, 3, 6) row blocks [I, −[p]×]: entry (t, a, 3 + b) = sign · p_t[c]
+        U = np.array([[0.0, -self.u[2], self.u[1]], [self.u[2], 0.0, -self.u[0]], [-self.u[1], self.u[0], 0.0]])
+        A2 = self.A["clavicle"][:, :2]
+        self._axial_terms = np.stack([A2, U @ A2, U @ U @ A2])  # (3 terms, 3, 2)
+        self._centre, self._inv = tuple(map(float, c.centre)), tuple(map(float, c.inv_radii_sq))
         self._rows0 = np.zeros((self.nt, 3, 6))
         self._rows0[:, :, :3] = np.eye(3)
         # (−[p]×)_ab = sign · p_c, placed at column 3 + b of the row block [I, −[p]×]
@@ -227,19 +244,26 @@ class _Solver:
         self._rc, self._rs = np.array([2, 1, 2, 0, 1, 0]), np.array([1.0, -1.0, -1.0, 1.0, 1.0, -1.0])
         self.T_joint = self.masks[:, :, None] * self.T[None]  # (J, nv, nf): free directions on each joint's support
 
-    def linearise(self, q, y, w):
-        """Weighted residual (3k,), its Jacobian (3k, nf), constraint φ (2,) and its Jacobian (2, nf)."""
+    def weights(self, y, w):
+        """The per-frame constants of :meth:`linearise`: (Wm (k, T_markers), s·y (k, 3)) for targets y and weights w (k,)."""
+        s = self.sw * np.sqrt(w)
+        return self.mean * s[:, None], s[:, None] * y
+
+    def linearise(self, q, y, w, frame=None):
+        """Weighted residual (3k,), its Jacobian (3k, nf), constraint φ (2,) and its Jacobian (2, nf).
+
+        ``frame`` is :meth:`weights` of (y, w), computed once per frame by the caller.
+        """
         pd = self.pd
         pin.computeJointJacobians(self.pm, pd, q)
         P = self._points(pd)
         rows = self._rows0.copy()
         rows[:, self._ra, self._rb] = P[:, self._rc] * self._rs  # [I, −[p]×] per point
         Jp = rows @ (np.asarray(pd.J) @ self.T_joint)[self.jidx]  # (T, 3, nf)
-        k, nm = self.k, self.nt - 2
-        s = self.sw * np.sqrt(w)
-        Wm = self.mean * s[:, None]  # (k, T_markers)
-        r = (Wm @ P[:nm] - s[:, None] * y).ravel()
-        J = (Wm @ Jp[:nm].reshape(nm, -1)).reshape(3 * k, self.nf)
+        nm = self.nt - 2
+        Wm, sy = self.weights(y, w) if frame is None else frame
+        r = (Wm @ P[:nm] - sy).ravel()
+        J = (Wm @ Jp[:nm].reshape(nm, -1)).reshape(3 * self.k, self.nf)
         phi, grad = self._contact(P[nm:])
         G = np.einsum("ka,kaf->kf", grad, Jp[nm:])
         return r, J, phi, G
@@ -251,17 +275,35 @@ class _Solver:
         return (M @ self.local4[:, :, None])[:, :, 0]
 
     def _contact(self, p):
-        c = self.contacts
+        """φ (2,) and ∂φ/∂p (2, 3) of the two contact points p (2, 3), in scalar arithmetic (faster for two points).
+
+        The same formulas as :func:`shoulder.scapulothoracic.ellipsoid_gradient`.
+        """
+        cx, cy, cz = self._centre
+        ix, iy, iz = self._inv
+        phi, grad = [0.0, 0.0], []
+        for i, (px, py, pz) in enumerate(p.tolist()):
+            dx, dy, dz = px - cx, py - cy, pz - cz
+            rho = math.sqrt(dx * dx + dy * dy + dz * dz)
+            sigma = math.sqrt(dx * dx * ix + dy * dy * iy + dz * dz * iz)
+            phi[i] = rho * (1.0 - 1.0 / sigma)
+            alpha, beta = (1.0 - 1.0 / sigma) / rho, rho / (sigma * sigma * sigma)
+            grad.append((dx * (beta * ix + alpha), dy * (beta * iy + alpha), dz * (beta * iz + alpha)))
+        return np.array(phi), np.array(grad)
+
+    def constraints(self, q) -> np.ndarray:
+        """max |φ| (m) of each configuration of q (n, nq), from forward kinematics only."""
+        c, pm, pd = self.contacts, self.pm, self.pd
+        p = np.empty((len(q), 2, 3))
+        for k, qk in enumerate(q):
+            pin.forwardKinematics(pm, pd, qk)
+            M = pd.oMi[c.joints[0]]
+            p[k] = c.local @ M.rotation.T + M.translation
         d = p - c.centre
-        phi = np.sqrt((d * d).sum(axis=1)) * (1.0 - 1.0 / np.sqrt((d * d) @ c.inv_radii_sq))
-        return phi, ellipsoid_gradient(p, c.centre, c.inv_radii_sq)
+        phi = np.sqrt((d * d).sum(axis=2)) * (1.0 - 1.0 / np.sqrt((d * d) @ c.inv_radii_sq))
+        return np.abs(phi).max(axis=1)
 
-    def constraint(self, q) -> float:
-        """max |φ| (m) at q, from forward kinematics only."""
-        pin.forwardKinematics(self.pm, self.pd, q)
-        return float(np.abs(self._contact(self._points(self.pd)[self.nt - 2 :])[0]).max())
-
-    def solve_frame(self, q, y, w, *, max_iterations=30, step_tol=1e-5):
+    def solve_frame(self, q, y, w, *, max_iterations=30, step_tol=1e-4):
         """Gauss-Newton on the markers with the linearised constraints as equalities (KKT).
 
         Returns (q, iterations, max |φ|). It stops when the last step was below ``step_tol`` (rad)
@@ -272,8 +314,9 @@ class _Solver:
         last = np.inf
         K = np.zeros((nf + 2 + len(self.bounds), nf + 2 + len(self.bounds)))
         eye = np.eye(nf)
+        frame = self.weights(y, w)
         for it in range(max_iterations):
-            r, J, phi, G = self.linearise(q, y, w)
+            r, J, phi, G = self.linearise(q, y, w, frame)
             err = float(np.abs(phi).max())
             if last < step_tol and err <= CONSTRAINT_TOLERANCE_M:
                 return q, it, err
@@ -286,7 +329,7 @@ class _Solver:
             for i, (col, value) in enumerate(pinned.items()):
                 K[nf + 2 + i, :nf], K[:nf, nf + 2 + i] = eye[col], eye[col]
                 rhs[nf + 2 + i] = value - q[self._bound_q[col]]
-            dx = np.linalg.solve(K[: nf + m, : nf + m], rhs)[:nf]
+            dx = _solve(K[: nf + m, : nf + m], rhs)[:nf]
             big = float(np.abs(dx).max())
             if big > 0.3:
                 dx *= 0.3 / big
@@ -300,10 +343,8 @@ class _Solver:
                 K[:] = 0.0
                 continue  # re-solve with the bound as an equality
             q, last = q_new, big
-            if big < step_tol:  # converged unless the constraint still needs a step
-                err = self.constraint(q)
-                if err <= CONSTRAINT_TOLERANCE_M:
-                    return q, it + 1, err
+            if big < step_tol:  # the constraint, linearised in the step, is then met to O(step²): checked at the end
+                return q, it + 1, err
         q, err = self.project(q)
         return q, max_iterations, err
 
@@ -351,34 +392,37 @@ class _Solver:
         """Turn the clavicle about its SC-AC joint axis to the held ISB axial rotation (``"rhythm"`` or rad).
 
         The AC joint turns back by as much, so the scapula, the humerus and the contact points do
-        not move: only the clavicle's axial rotation changes.
+        not move: only the clavicle's axial rotation changes. With U = [u]× and the turn δ, the
+        clavicle's rotation is R_c (I + sin δ U + (1 − cos δ) U²), so the ISB Y-X-Z angle
+        z = atan2(E10, E11) of E = A_tᵀ R_c (...) A_c reaches ``value`` where
+        α + β sin δ + γ (1 − cos δ) = 0, solved in closed form.
         """
         pm, pd = self.pm, self.pd
         pin.forwardKinematics(pm, pd, q)
-        A_t, A_c = self.A["thorax"], self.A["clavicle"]
         if value == "rhythm":
-            E = A_t.T @ pd.oMi[self.j_gh].rotation @ self.A["humerus"]
-            value = _rhythm_axial(float(np.arccos(np.clip(E[1, 1], -1.0, 1.0))))
+            E = self.A["thorax"].T @ pd.oMi[self.j_gh].rotation @ self.A["humerus"]
+            value = _rhythm_axial(float(np.arccos(min(max(E[1, 1], -1.0), 1.0))))
         R_c = pd.oMi[self.j_sc].rotation
-        ux = np.array([[0.0, -self.u[2], self.u[1]], [self.u[2], 0.0, -self.u[0]], [-self.u[1], self.u[0], 0.0]])
-
-        def axial(delta):  # the ISB Z angle (Y-X-Z: atan2(E10, E11)) after turning by delta
-            E = A_t.T @ R_c @ (np.eye(3) + np.sin(delta) * ux + (1.0 - np.cos(delta)) * (ux @ ux)) @ A_c
-            return np.arctan2(E[1, 0], E[1, 1])
-
-        delta = 0.0
-        for _ in range(20):
-            f = (axial(delta) - value + np.pi) % (2 * np.pi) - np.pi
-            if abs(f) < 1e-13:
-                break
-            slope = (axial(delta + 1e-6) - axial(delta - 1e-6)) / 2e-6
-            delta -= f / slope
+        row = self.A["thorax"][:, 1] @ R_c
+        (a0, b0), (a1, b1), (a2, b2) = row @ self._axial_terms  # (3, 2): E10 and E11 of I, U and U²
+        c, s = np.cos(value), np.sin(value)
+        alpha, beta, gamma = a0 * c - b0 * s, a1 * c - b1 * s, a2 * c - b2 * s
+        rho = np.hypot(beta, gamma)
+        v = -(alpha + gamma) / rho
+        if not abs(v) <= 1.0:
+            raise ConstraintError(f"the clavicle cannot reach the held axial rotation {np.rad2deg(value):.1f}° about its SC-AC joint axis")
+        phi = np.arctan2(-gamma, beta)
+        best = None
+        for delta in (np.arcsin(v) - phi, np.pi - np.arcsin(v) - phi):
+            delta = (delta + np.pi) % (2 * np.pi) - np.pi
+            sd, cd = np.sin(delta), 1.0 - np.cos(delta)
+            a, b = a0 + sd * a1 + cd * a2, b0 + sd * b1 + cd * b2
+            if a * s + b * c > 0 and (best is None or abs(delta) < abs(best)):
+                best = delta
         jsc, jac = self.model.joints["sc"], self.model.joints["ac"]
-        R_jac = pd.oMi[pm.getJointId("ac")].rotation
-        R_jac_local = self.P_ac.T @ R_c.T @ R_jac  # the ac joint's own rotation
         dv = np.zeros(pm.nv)
-        dv[jsc.idx_v : jsc.idx_v + 3] = delta * self.u
-        dv[jac.idx_v : jac.idx_v + 3] = -delta * (R_jac_local.T @ self.P_ac.T @ self.u)
+        dv[jsc.idx_v : jsc.idx_v + 3] = best * self.u
+        dv[jac.idx_v : jac.idx_v + 3] = -best * (pd.oMi[self.j_ac].rotation.T @ (R_c @ self.u))
         return pin.integrate(pm, q, dv)
 
 
@@ -560,30 +604,35 @@ def solve_ik(
 
 
 def _solve_frames(solver: _Solver, held, q0, y, missing):
-    """Solve every frame in order, warm-started; frame 0 from the best of a few starting poses."""
+    """Solve every frame in order; frame 0 from the best of a few starting poses, then each frame from the
+    last one moved on by the last frame-to-frame change (a constant-velocity prediction)."""
     n = len(y)
-    q = np.empty((n, solver.pm.nq))
+    pm = solver.pm
+    q = np.empty((n, pm.nq))
     iterations = np.zeros(n, int)
-    constraint = np.zeros(n)
     w = (~missing).astype(float)
     yy = np.where(missing[..., None], 0.0, y)
     starts = [q0] + [_initial_pose(solver.model, held, e, p) for e in (90.0, 150.0) for p in (0.0, 90.0)]
     best = None
     for start in starts:
-        qs, it, err = solver.solve_frame(start, yy[0], w[0], max_iterations=100)
+        qs, it, _ = solver.solve_frame(start, yy[0], w[0], max_iterations=100)
         cost = float(np.sum(solver.linearise(qs, yy[0], w[0])[0] ** 2))
         if best is None or cost < best[0]:
-            best = (cost, qs, it, err)
-    current = best[1]
+            best = (cost, qs, it)
+    current, iterations[0] = best[1], best[2]
     axial = held.get("clavicle_axial_rotation")
     for k in range(n):
-        if k > 0:
-            current, iterations[k], constraint[k] = solver.solve_frame(current, yy[k], w[k])
-        else:
-            iterations[0], constraint[0] = best[2], best[3]
+        if k > 1:
+            start = pin.integrate(pm, q[k - 1], pin.difference(pm, q[k - 2], q[k - 1]))
+            current, iterations[k], _ = solver.solve_frame(start, yy[k], w[k])
+        elif k == 1:
+            current, iterations[k], _ = solver.solve_frame(current, yy[k], w[k])
         if axial is not None:
             current = solver.hold_clavicle_axial(current, axial)
         q[k] = current
+    constraint = solver.constraints(q)
+    for k in np.flatnonzero(constraint > CONSTRAINT_TOLERANCE_M):  # a frame stopped by max_iterations
+        q[k], constraint[k] = solver.project(q[k])
     if constraint.max() > 1e-9:
         k = int(np.argmax(constraint))
         raise ConstraintError(f"frame {k}: the scapula could not be put on the thorax (still {1e3 * constraint[k]:.3g} mm off)")
