@@ -1,4 +1,4 @@
-"""The ``shoulder`` command line: ``abduction``, ``solve``, ``view`` and ``sweep``.
+"""The ``shoulder`` command line: ``abduction``, ``solve``, ``scale``, ``view`` and ``sweep``.
 
 Exit codes: 0 on success, 2 on a usage error (bad arguments), 1 on a failure. A user error
 (a bad file, an impossible motion, an infeasible frame, an existing output folder) prints one
@@ -77,6 +77,7 @@ def _parser() -> _Parser:
         sp.add_argument("--force", action="store_true", help="replace DIR if it exists")
         sp.add_argument("--no-progress", action="store_true", help="no progress bars")
         sp.add_argument("--workers", type=_positive(int), metavar="N", help="processes that solve the motion's segments (default: every core; 1 for this process only)")
+        sp.add_argument("--subject", type=Path, metavar="SUBJECT.json", help="scale the model to a subject file written by `shoulder scale`")
 
     a = sub.add_parser("abduction", help="the abduction study of Quental et al. (2016)", description="Frontal-plane abduction with the Ludewig rhythm, solved with the ideal and/or the clearance GH joint.")
     a.add_argument("--start-deg", type=float, default=13.0, help="start elevation, degrees (default 13)")
@@ -93,6 +94,14 @@ def _parser() -> _Parser:
     s.add_argument("--hold", action="append", default=[], metavar="NAME=DEG", help="hold a coordinate the markers do not determine (elbow_flexion, forearm_pronation, clavicle_axial_rotation; degrees, or 'rhythm')")
     s.add_argument("--max-gap-s", type=_non_negative, default=0.1, metavar="S", help="longest marker gap interpolated where the pose needs it, s (default 0.1)")
     common(s)
+
+    c = sub.add_parser("scale", help="fit the model's scale to a static marker trial", description="Fit segment scale factors from marker distances in a static trial and write a subject file (--subject, load_model(subject=...)).")
+    c.add_argument("static_file", type=Path, metavar="STATIC_FILE")
+    c.add_argument("--markers", type=Path, required=True, metavar="MAP.toml", help="marker map (file labels -> model markers)")
+    c.add_argument("--mass-kg", type=_positive(float), required=True, metavar="KG", help="the subject's body mass, kg")
+    c.add_argument("--frames", type=_positive(int), metavar="N", help="use the first N frames (default: all)")
+    c.add_argument("--out", type=Path, metavar="SUBJECT.json", help="subject file to write (default: <static file>.subject.json)")
+    c.add_argument("--force", action="store_true", help="replace the subject file if it exists")
 
     v = sub.add_parser("view", help="open a results folder in the viewer", description="Show a results folder in the 3-D viewer.")
     v.add_argument("results_dir", type=Path, metavar="RESULTS_DIR")
@@ -174,7 +183,7 @@ def _abduction(args, command) -> int:
     from .studies import AbductionStudy
 
     _check_out(args)
-    model = load_model(muscles=args.muscles)
+    model = load_model(muscles=args.muscles, subject=args.subject)
     motion = abduction(start_deg=args.start_deg, stop_deg=args.stop_deg, duration_s=args.duration_s, rate_hz=args.rate_hz, model=model)
     results = _solve_all(model, motion, args)
     if args.out is not None:
@@ -198,7 +207,7 @@ def _solve(args, command) -> int:
     from .output import write_results
 
     _check_out(args)
-    model = load_model(muscles=args.muscles)
+    model = load_model(muscles=args.muscles, subject=args.subject)
     ik = None
     if args.markers is not None:
         from .ik_output import solve_for_cli
@@ -223,6 +232,24 @@ def _solve(args, command) -> int:
             parameters.update(more)
         write_results(args.out, results, parameters=parameters, command=command, force=args.force, extra_tables=extra, **({"plots": plots} if ik is not None else {}))
     _report(results, args.out)
+    return 0
+
+
+def _scale(args, command) -> int:
+    from .io import read_marker_file
+    from .markermap import read_marker_map
+    from .model import load_model
+    from .scaling import fit_scale, write_subject
+
+    out = args.out if args.out is not None else args.static_file.with_suffix(".subject.json")
+    if out.exists() and not args.force:
+        raise FileExistsError(f"{out} exists; choose another file or pass --force to replace it")
+    model = load_model(muscles=None)
+    fit = fit_scale(model, read_marker_file(args.static_file), read_marker_map(args.markers, model), frames=args.frames)
+    write_subject(out, fit, mass_kg=args.mass_kg)
+    factors = ", ".join(f"{b} {f:.3f}" for b, f in fit.segment_scale.items())
+    print(f"length scale {fit.length_scale:.4f} (stature {fit.height_m:.3f} m) from {len(fit.pairs)} marker pairs; per body: {factors}")
+    print(f"subject written to {out}")
     return 0
 
 
@@ -255,7 +282,7 @@ def _sweep(args, command) -> int:
     return 0
 
 
-_COMMANDS = {"abduction": _abduction, "solve": _solve, "view": _view, "sweep": _sweep}
+_COMMANDS = {"abduction": _abduction, "solve": _solve, "scale": _scale, "view": _view, "sweep": _sweep}
 
 
 if __name__ == "__main__":

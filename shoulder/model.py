@@ -274,6 +274,7 @@ def load_model(
     calibrate: bool = True,
     urdf: str | Path | None = None,
     data: str | Path | None = None,
+    subject: str | Path | None = None,
 ) -> Model:
     """Load the bundled shoulder model, scaled to a subject.
 
@@ -299,6 +300,9 @@ def load_model(
     urdf, data
         Other model files than the bundled ``urdf/shoulder.urdf`` and
         ``urdf/shoulder.json``.
+    subject
+        A subject file written by ``shoulder scale`` (:mod:`shoulder.scaling`): its
+        ``mass_kg`` and ``height_m`` replace the two arguments.
 
     Returns
     -------
@@ -309,6 +313,10 @@ def load_model(
     Quental C, Folgado J, Ambrósio J, Monteiro J. A new shoulder model with a
     biologically inspired glenohumeral joint. Med Eng Phys 38(9):969-977, 2016.
     """
+    if subject is not None:
+        from .scaling import read_subject
+
+        mass_kg, height_m = dataclasses.astuple(read_subject(subject))
     for name, value, lo, hi in (("mass_kg", mass_kg, 20.0, 250.0), ("height_m", height_m, 1.0, 2.5)):
         if not np.isfinite(value) or not lo <= value <= hi:
             raise ValueError(f"{name}={value!r} is outside the range this model can be scaled to ({lo} to {hi})")

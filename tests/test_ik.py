@@ -435,3 +435,75 @@ def test_command_line_bad_hold(tmp_path, hold, match, capsys):
     assert main(["solve", str(tmp_path / "t.trc"), "--markers", str(tmp_path / "m.toml"), "--hold", hold, "--muscles", "quental"]) == 1
     err = capsys.readouterr().err
     assert "--hold" in err and match in err
+
+
+# ----------------------------------------------------------------------------------------------
+# Scaling from a static trial
+
+
+def static_trial(model, names, frames=20, noise_m=0.0):
+    motion = elevation_motion(model, 20.0, start_deg=20.0, duration_s=(frames - 1) / 100.0)  # still
+    return trial(model, motion, names, noise_m=noise_m, R=lab_frame("z")[0], o=np.array([0.2, 0.4, 1.1]))
+
+
+SCALE_SET = (*NINE, "C7", "T8", "PX", "RS", "US", "RS_US_mid")
+
+
+def test_scale_recovers_the_subject(tmp_path):
+    """Markers of a model scaled to 1.92 m give back its length scale, and the subject file loads it."""
+    from shoulder.scaling import fit_scale, write_subject
+
+    reference = shoulder.load_model(muscles=None)
+    subject = shoulder.load_model(height_m=1.92, muscles=None)
+    fit = fit_scale(reference, static_trial(subject, SCALE_SET), mapping(reference, SCALE_SET))
+    assert fit.length_scale == pytest.approx(subject.length_scale, rel=1e-12)
+    assert set(fit.segment_scale) == {"thorax", "scapula", "humerus"}  # RS, US: one each on radius and ulna; RS_US_mid spans both
+    assert all(f == pytest.approx(subject.length_scale, rel=1e-12) for f in fit.segment_scale.values())
+    path = write_subject(tmp_path / "s.json", fit, mass_kg=70.0)
+    again = shoulder.load_model(subject=path, muscles=None)
+    assert again.length_scale == pytest.approx(subject.length_scale, rel=1e-12) and again.subject.mass_kg == 70.0
+    assert again.subject.height_m == pytest.approx(1.92, rel=1e-12)
+
+
+def test_scale_per_body_and_noise(model):
+    """A humerus 10 % longer than the rest: its factor shows it; 1 mm noise moves the scale by under 1 %."""
+    from shoulder.scaling import fit_scale
+
+    reference = shoulder.load_model(muscles=None)
+    markers = static_trial(reference, SCALE_SET, frames=50, noise_m=1e-3)
+    pos = dict(markers.positions_m)
+    mid = 0.5 * (pos["el"] + pos["em"])
+    pos["el"], pos["em"] = mid + 1.1 * (pos["el"] - mid), mid + 1.1 * (pos["em"] - mid)
+    fit = fit_scale(reference, io.Markers(markers.t, pos, markers.rate_hz, "static"), mapping(reference, SCALE_SET))
+    assert fit.segment_scale["humerus"] == pytest.approx(1.1, abs=0.01)
+    assert fit.segment_scale["scapula"] == pytest.approx(1.0, abs=0.01)
+    assert fit.segment_scale["thorax"] == pytest.approx(1.0, abs=0.01)
+
+
+def test_scale_errors(tmp_path, model):
+    from shoulder.scaling import fit_scale, read_subject
+
+    names = ("IJ", "AA", "EL")
+    with pytest.raises(MarkerMapError, match="no two mapped markers"):
+        fit_scale(model, static_trial(model, names), mapping(model, names))
+    markers = static_trial(model, SCALE_SET)
+    big = io.Markers(markers.t, {k: 10 * v for k, v in markers.positions_m.items()}, markers.rate_hz, "cm-as-mm.trc")
+    with pytest.raises(MotionError, match="cm-as-mm.trc: the .* markers are .* times as far apart"):
+        fit_scale(model, big, mapping(model, SCALE_SET))
+    (tmp_path / "x.json").write_text('{"format": "other"}')
+    with pytest.raises(MotionError, match="not a subject file"):
+        read_subject(tmp_path / "x.json")
+
+
+def test_command_line_scale(tmp_path, capsys):
+    from shoulder.cli import main
+
+    subject = shoulder.load_model(height_m=1.70, muscles=None)
+    markers = static_trial(subject, SCALE_SET)
+    io.write_markers(tmp_path / "static.trc", markers.positions_m, markers.t)
+    (tmp_path / "map.toml").write_text("[markers]\n" + "".join(f'{n.lower()} = "{n}"\n' for n in SCALE_SET))
+    assert main(["scale", str(tmp_path / "static.trc"), "--markers", str(tmp_path / "map.toml"), "--mass-kg", "70"]) == 0
+    assert "length scale" in capsys.readouterr().out
+    loaded = shoulder.load_model(subject=tmp_path / "static.subject.json", muscles=None)
+    assert loaded.length_scale == pytest.approx(subject.length_scale, rel=1e-9)
+    assert main(["scale", str(tmp_path / "static.trc"), "--markers", str(tmp_path / "map.toml"), "--mass-kg", "70"]) == 1  # exists
