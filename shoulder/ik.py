@@ -342,11 +342,26 @@ class _Solver:
             if hit:
                 K[:] = 0.0
                 continue  # re-solve with the bound as an equality
+            converging = big < 30.0 * step_tol and big < 0.1 * last  # the next step would be below step_tol
             q, last = q_new, big
-            if big < step_tol:  # the constraint, linearised in the step, is then met to O(step²): checked at the end
-                return q, it + 1, err
+            if big < step_tol or converging:
+                # the constraint, linearised in the step, is off by O(step²): correct it with the same G
+                # (a second-order correction); every frame is checked again at the end
+                return self._correct(q, G), it + 1, err
         q, err = self.project(q)
         return q, max_iterations, err
+
+    def _correct(self, q, G, iterations=3):
+        """Minimum-norm steps −Gᵀ(GGᵀ)⁻¹φ with a given G until max|φ| ≤ :data:`CONSTRAINT_TOLERANCE_M`."""
+        GGt_inv_G = np.linalg.solve(G @ G.T, G)  # (2, nf)
+        pm, pd, nm = self.pm, self.pd, self.nt - 2
+        for _ in range(iterations):
+            pin.forwardKinematics(pm, pd, q)
+            phi = self._contact(self._points(pd)[nm:])[0]
+            if np.abs(phi).max() <= CONSTRAINT_TOLERANCE_M:
+                break
+            q = pin.integrate(pm, q, self.T @ (-phi @ GGt_inv_G))
+        return q
 
     @property
     def _bound_q(self):
