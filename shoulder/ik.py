@@ -351,17 +351,21 @@ class _Solver:
         q, err = self.project(q)
         return q, max_iterations, err
 
-    def _correct(self, q, G, iterations=3):
-        """Minimum-norm steps −Gᵀ(GGᵀ)⁻¹φ with a given G until max|φ| ≤ :data:`CONSTRAINT_TOLERANCE_M`."""
-        GGt_inv_G = np.linalg.solve(G @ G.T, G)  # (2, nf)
-        pm, pd, nm = self.pm, self.pd, self.nt - 2
-        for _ in range(iterations):
-            pin.forwardKinematics(pm, pd, q)
-            phi = self._contact(self._points(pd)[nm:])[0]
-            if np.abs(phi).max() <= CONSTRAINT_TOLERANCE_M:
-                break
-            q = pin.integrate(pm, q, self.T @ (-phi @ GGt_inv_G))
-        return q
+    def _correct(self, q, G):
+        """One minimum-norm step −Gᵀ(GGᵀ)⁻¹φ(q) with the last G, if max|φ(q)| > :data:`CONSTRAINT_TOLERANCE_M`.
+
+        It takes the O(step²) error of the linearised constraint to O(step³); :func:`_solve_frames`
+        checks every frame afterwards and projects any still above the tolerance.
+        """
+        pm, pd = self.pm, self.pd
+        pin.forwardKinematics(pm, pd, q)
+        phi = self._contact(self._points(pd)[self.nt - 2 :])[0]
+        if abs(phi[0]) <= CONSTRAINT_TOLERANCE_M and abs(phi[1]) <= CONSTRAINT_TOLERANCE_M:
+            return q
+        (a, b), (_, d) = G @ G.T
+        det = a * d - b * b
+        y = np.array([d * phi[0] - b * phi[1], a * phi[1] - b * phi[0]]) / det  # (GGᵀ)⁻¹ φ
+        return pin.integrate(pm, q, self.T @ (-(y @ G)))
 
     @property
     def _bound_q(self):
