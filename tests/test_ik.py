@@ -507,3 +507,30 @@ def test_command_line_scale(tmp_path, capsys):
     loaded = shoulder.load_model(subject=tmp_path / "static.subject.json", muscles=None)
     assert loaded.length_scale == pytest.approx(subject.length_scale, rel=1e-9)
     assert main(["scale", str(tmp_path / "static.trc"), "--markers", str(tmp_path / "map.toml"), "--mass-kg", "70"]) == 1  # exists
+
+
+def test_user_cluster_markers(model, raise120):
+    """A humerus cluster of the user's (with_markers) instead of the epicondyles: the humerus comes back."""
+    user = with_markers(model, {"HUM1": ("humerus", (0.03, -0.15, 0.02)), "HUM2": ("humerus", (0.0, -0.18, 0.05)),
+                                "HUM3": ("humerus", (-0.02, -0.2, 0.02))}, scale=False)  # fmt: skip
+    names = ("IJ", "IJ_C7_mid", "PX_T8_mid", "AA", "TS", "AI", "HUM1", "HUM2", "HUM3")
+    res = solve_ik(user, trial(user, raise120, names), mapping(user, names), cutoff_hz=None, hold=HELD)
+    assert max(e[0] for e in rotation_errors_deg(user, raise120.q, res.q).values()) < 1e-5
+
+
+def test_the_map_up_that_the_thorax_contradicts(model, raise120):
+    R, o = lab_frame("y")
+    with pytest.warns(UserWarning, match="the map says up = 'z' but the thorax's y axis is nearest the laboratory's y axis"):
+        res = solve_ik(model, trial(model, raise120, R=R, o=o), mapping(model, up="z"), hold=HELD)
+    assert res.up == "z" and res.up_detected == "y" and np.median(res.thorax_tilt_deg) > 80.0
+
+
+def test_c3d_through_a_map(tmp_path, model, raise120):
+    R, o = lab_frame("z")
+    markers = trial(model, raise120, R=R, o=o)
+    io.write_markers(tmp_path / "trial.c3d", markers.positions_m, markers.t)
+    (tmp_path / "map.toml").write_text("[markers]\n" + "".join(f'{n.lower()} = "{n}"\n' for n in NINE))
+    motion = shoulder.read_motion(tmp_path / "trial.c3d", model, markers=tmp_path / "map.toml", cutoff_hz=None, hold=HELD)
+    # float32 coordinates in the C3D file: about 1e-4 mm at 1.5 m from the origin, over the 68 mm between
+    # the epicondyles about 1e-4 degrees
+    assert np.rad2deg(np.abs(motion.angles - raise120.angles)).max() < 1e-3
