@@ -113,6 +113,8 @@ def read_motion(
     fmt = _format_of(path, format)
     if not path.is_file():
         raise MotionError(f"{path}: file not found")
+    if markers is not None and fmt not in ("trc", "c3d"):
+        raise MotionError(f"{path}: a marker map applies to marker files (.trc, .c3d), not to .{fmt}")
     if fmt == "csv":
         return read_angles_csv(path, model)
     if fmt in ("mot", "sto"):

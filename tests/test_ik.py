@@ -534,3 +534,10 @@ def test_c3d_through_a_map(tmp_path, model, raise120):
     # float32 coordinates in the C3D file: about 1e-4 mm at 1.5 m from the origin, over the 68 mm between
     # the epicondyles about 1e-4 degrees
     assert np.rad2deg(np.abs(motion.angles - raise120.angles)).max() < 1e-3
+
+
+def test_a_map_with_an_angle_file(tmp_path, model, raise120):
+    shoulder.write_angles_csv(tmp_path / "a.csv", raise120)
+    (tmp_path / "map.toml").write_text('[markers]\naa = "AA"\n')
+    with pytest.raises(MotionError, match="a.csv: a marker map applies to marker files"):
+        shoulder.read_motion(tmp_path / "a.csv", model, markers=tmp_path / "map.toml")
