@@ -47,14 +47,14 @@ from typing import Mapping
 import numpy as np
 import pinocchio as pin
 
-from .errors import ConstraintError, JointRangeError, MarkerMapError, MotionError, UndeterminedCoordinateWarning
-from .io import DEFAULT_CUTOFF_HZ, Markers, lowpass
+from .errors import ConstraintError, MarkerMapError, MotionError, UndeterminedCoordinateWarning
+from .ik_motion import motion_from_solution
+from .io import DEFAULT_CUTOFF_HZ, Markers
 from .markermap import MarkerMap
 from .markerset import MarkerTerms, model_markers
 from .model import Model
-from .motion import ANGLE_NAMES, Motion, _quat_to_matrix, check_joint_ranges, motion_from_angles, quaternion_xyzw
-from .rotations import matrix_to_euler
-from .scapulothoracic import contact_setup, ellipsoid_gradient
+from .motion import ANGLE_NAMES, Motion, motion_from_angles
+from .scapulothoracic import contact_setup
 from .thorax_fit import detect_up, fill_gaps, fit_thorax, gap_error, missing_samples, thorax_pose
 
 __all__ = ["HOLDABLE", "IKResult", "fit_thorax", "solve_ik"]
@@ -200,8 +200,6 @@ class _Solver:
         self.j_sc, self.j_ac, self.j_gh = pm.getJointId("sc"), pm.getJointId("ac"), pm.getJointId("gh")
         t_ac = np.asarray(pm.jointPlacements[pm.getJointId("ac")].translation)
         self.u = t_ac / np.linalg.norm(t_ac)  # the clavicle's axial direction, clavicle (sc joint) frame
-        self.P_ac = np.asarray(pm.jointPlacements[pm.getJointId("ac")].rotation)
-        self.hold = dict(hold)
         cols = []  # free tangent directions, (nv,) each
         for name in ("sc", "ac", "gh", "hu", "ru"):
             jt = j[name]
@@ -613,7 +611,7 @@ def solve_ik(
     if marker_map.up and marker_map.up != up_detected:
         notes.append(f"the map says up = {marker_map.up!r} but the thorax's y axis is nearest the laboratory's {up_detected} axis")
         warnings.warn(f"{source}: {notes[-1]} (median tilt {np.median(tilt):.0f} deg); check the map's up", UserWarning, stacklevel=2)
-    motion = _motion(model, t, q, trajectories.rate_hz, cutoff_hz, source, notes)
+    motion = motion_from_solution(model, t, q, trajectories.rate_hz, cutoff_hz, source, notes)
     return IKResult(
         t=t, q=q, labels=labels, model_markers=names, residuals_m=residuals, filled=filled_all, held=held,
         thorax_rotation=R, thorax_origin=o, up=up, up_detected=up_detected, thorax_tilt_deg=tilt,
@@ -676,47 +674,6 @@ def _model_positions(model, names, q) -> np.ndarray:
         pin.forwardKinematics(pm, pd, qk)
         out[k] = terms.positions(pd)
     return out
-
-
-def _motion(model: Model, t, q, rate_hz, cutoff_hz, source, notes) -> Motion:
-    """Filter the solution (segment quaternions, hinge angles), then build the Motion from its ISB angles."""
-    pm = model.pin_model
-    pd = pm.createData()
-    bodies = ("clavicle", "scapula", "humerus")
-    jid = {b: pm.getJointId(j) for b, j in zip(bodies, ("sc", "ac", "gh"))}
-    R = {b: np.empty((len(q), 3, 3)) for b in bodies}
-    for k, qk in enumerate(q):
-        pin.forwardKinematics(pm, pd, qk)
-        for b in bodies:
-            R[b][k] = pd.oMi[jid[b]].rotation
-    hinges = np.column_stack([q[:, model.joints["hu"].idx_q], q[:, model.joints["ru"].idx_q]])
-    note = "unfiltered"
-    if cutoff_hz is not None and cutoff_hz < 0.5 * rate_hz:
-        steps = np.diff(t)
-        if np.ptp(steps) > 1e-6 * np.mean(steps):
-            raise MotionError(f"{source}: the frames are not evenly spaced in time, so the solution cannot be filtered; resample them or pass cutoff_hz=None")
-        for b in bodies:
-            quat = quaternion_xyzw(R[b])
-            flip = np.concatenate([[1.0], np.sign(np.einsum("ni,ni->n", quat[1:], quat[:-1]))])
-            quat *= np.cumprod(np.where(flip == 0, 1.0, flip))[:, None]  # one hemisphere along the trial
-            quat = lowpass(quat, rate_hz=rate_hz, cutoff_hz=cutoff_hz)
-            R[b] = _quat_to_matrix(quat)
-        hinges = lowpass(hinges, rate_hz=rate_hz, cutoff_hz=cutoff_hz)
-        note = f"low-pass {cutoff_hz:g} Hz"
-    A = {b: np.asarray(f.rotation) for b, f in model.isb_frames.items()}
-    angles = np.empty((len(q), len(ANGLE_NAMES)))
-    for i, (b, seq) in enumerate((("clavicle", "YXZ"), ("scapula", "YXZ"), ("humerus", "YXY"))):
-        E = A["thorax"].T @ R[b] @ A[b]
-        angles[:, 3 * i : 3 * i + 3] = matrix_to_euler(E, seq, proper_middle="negative" if seq == "YXY" else "positive")
-    angles[:, :9] = np.unwrap(angles[:, :9], axis=0)
-    angles[:, 9:] = hinges
-    motion = motion_from_angles(model, t, angles, source=f"{source} (inverse kinematics, {note})", check_ranges=False)
-    try:
-        check_joint_ranges(model, motion)
-    except JointRangeError as exc:
-        notes.append(str(exc))
-        warnings.warn(f"{exc} (kept: the markers put it there)", UserWarning, stacklevel=3)
-    return motion
 
 
 def solve_marker_file(path, model: Model, markers, *, format: str | None = None, cutoff_hz: float | None = DEFAULT_CUTOFF_HZ, hold=None, max_gap_s: float = 0.1) -> IKResult:
