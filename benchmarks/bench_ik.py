@@ -75,6 +75,7 @@ def main(argv=None) -> int:
     p.add_argument("--runs", type=int, default=5)
     p.add_argument("--frames", type=int, default=850)
     p.add_argument("--no-solve", action="store_true", help="skip the file-to-results run (load sharing)")
+    p.add_argument("--method", choices=("sequential", "batch"), default="sequential", help="solve_ik's method (default sequential)")
     args = p.parse_args(argv)
     from shoulder import ik
     from shoulder.cli import main as cli
@@ -103,7 +104,7 @@ def main(argv=None) -> int:
                 t0 = time.perf_counter()
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
-                    result = ik.solve_ik(model, markers, mm, hold=hold)
+                    result = ik.solve_ik(model, markers, mm, hold=hold, method=args.method)
                 total.append(time.perf_counter() - t0)
         finally:
             ik._solve_frames = original
@@ -121,6 +122,7 @@ def main(argv=None) -> int:
                 pipeline.append(time.perf_counter() - t0)
                 assert code == 0
     load = os.getloadavg()
+    print(f"method {args.method}")
     print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} cores")
     s = stats(loop)
     print(f"ik_ms_per_frame   median {s['median']:.3f} (min {s['min']:.3f}, max {s['max']:.3f})  target 0.5 ms")

@@ -93,6 +93,7 @@ def _parser() -> _Parser:
     s.add_argument("--markers", type=Path, metavar="MAP.toml", help="marker map: solve a .trc/.c3d by inverse kinematics (file labels -> model markers)")
     s.add_argument("--hold", action="append", default=[], metavar="NAME=DEG", help="hold a coordinate the markers do not determine (elbow_flexion, forearm_pronation, clavicle_axial_rotation; degrees, or 'rhythm')")
     s.add_argument("--max-gap-s", type=_non_negative, default=0.1, metavar="S", help="longest marker gap interpolated where the pose needs it, s (default 0.1)")
+    s.add_argument("--ik-method", choices=("sequential", "batch"), default="sequential", help="frame by frame (default), or key frames then the rest as one batch (faster)")
     common(s)
 
     c = sub.add_parser("scale", help="fit the model's scale to a static marker trial", description="Fit segment scale factors from marker distances in a static trial and write a subject file (--subject, load_model(subject=...)).")

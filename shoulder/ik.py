@@ -105,6 +105,8 @@ class IKResult:
     cutoff_hz : float or None
         The filter's cut-off.
     marker_map : MarkerMap
+    method : str
+        ``"sequential"`` or ``"batch"``.
     """
 
     t: np.ndarray
@@ -125,6 +127,7 @@ class IKResult:
     cutoff_hz: float | None
     marker_map: MarkerMap
     notes: tuple[str, ...] = field(default=())
+    method: str = "sequential"
 
     @property
     def residuals_mm(self) -> np.ndarray:
@@ -142,6 +145,7 @@ class IKResult:
         return {
             "marker_map": self.marker_map.describe(),
             "cutoff_hz": self.cutoff_hz,
+            "method": self.method,
             "held": {k: (v if isinstance(v, str) else float(np.rad2deg(v))) for k, v in self.held.items()},
             "held_units": "degrees (or 'rhythm')",
             "up": self.up,
@@ -535,6 +539,7 @@ def solve_ik(
     hold: Mapping[str, float | str] | None = None,
     cutoff_hz: float | None = DEFAULT_CUTOFF_HZ,
     max_gap_s: float = 0.1,
+    method: str = "sequential",
 ) -> IKResult:
     """Inverse kinematics of marker trajectories (see the module's description).
 
@@ -554,6 +559,9 @@ def solve_ik(
         Cut-off of the zero-lag low-pass filter of the solution (None: unfiltered).
     max_gap_s : float
         Longest gap, s, interpolated where the markers left leave the pose undetermined.
+    method : {"sequential", "batch"}
+        Frame by frame, each from the last (the default), or key frames in order and the frames
+        between them together (:mod:`shoulder.ik_batch`, faster, the same solution to the step tolerance).
 
     Returns
     -------
@@ -567,6 +575,8 @@ def solve_ik(
         Too few frames, units that do not fit, a gap too long where the pose is undetermined.
     """
     source = trajectories.source
+    if method not in ("sequential", "batch"):
+        raise ValueError(f"method={method!r}: use 'sequential' or 'batch'")
     hold = dict(hold or {})
     for k, v in hold.items():
         if k not in HOLDABLE:
@@ -599,7 +609,7 @@ def solve_ik(
         warnings.warn(f"{source}: no mapped marker determines {shown}; held there (set them with hold=... or --hold NAME=DEG)", UndeterminedCoordinateWarning, stacklevel=2)
     q0 = _initial_pose(model, held)
     ys, miss, filled = _check_patterns(solver, q0, y_th[:, others], missing[:, others], max_gap, t, sub_labels, source)
-    q, iterations, constraint = _solve_frames(solver, held, q0, ys, miss)
+    q, iterations, constraint = _solve_frames(solver, held, q0, ys, miss, method)
     filled_all = np.zeros_like(missing)
     filled_all[:, others], filled_all[:, thorax_idx] = filled, thorax_filled
     residuals = np.linalg.norm(_model_positions(model, names, q) - y_th, axis=2)
@@ -616,13 +626,14 @@ def solve_ik(
         t=t, q=q, labels=labels, model_markers=names, residuals_m=residuals, filled=filled_all, held=held,
         thorax_rotation=R, thorax_origin=o, up=up, up_detected=up_detected, thorax_tilt_deg=tilt,
         iterations=iterations, constraint_m=constraint, motion=motion, cutoff_hz=cutoff_hz,
-        marker_map=marker_map, notes=tuple(notes),
+        marker_map=marker_map, notes=tuple(notes), method=method,
     )  # fmt: skip
 
 
-def _solve_frames(solver: _Solver, held, q0, y, missing):
-    """Solve every frame in order; frame 0 from the best of a few starting poses, then each frame from the
-    last one moved on by the last frame-to-frame change (a constant-velocity prediction)."""
+def _solve_frames(solver: _Solver, held, q0, y, missing, method="sequential"):
+    """Solve every frame; frame 0 from the best of a few starting poses. ``"sequential"``: in order, each
+    frame from the last one moved on by the last frame-to-frame change (a constant-velocity prediction);
+    ``"batch"``: :func:`shoulder.ik_batch.solve_frames_batched`."""
     n = len(y)
     pm = solver.pm
     q = np.empty((n, pm.nq))
@@ -638,7 +649,14 @@ def _solve_frames(solver: _Solver, held, q0, y, missing):
             best = (cost, qs, it)
     current, iterations[0] = best[1], best[2]
     axial = held.get("clavicle_axial_rotation")
-    for k in range(n):
+    if method == "batch":
+        from .ik_batch import solve_frames_batched
+
+        q, its = solve_frames_batched(solver, current, yy, w)
+        iterations[1:] = its[1:]
+        if axial is not None:
+            q = np.array([solver.hold_clavicle_axial(qk, axial) for qk in q])
+    for k in range(n if method != "batch" else 0):
         if k > 1:
             start = pin.integrate(pm, q[k - 1], pin.difference(pm, q[k - 2], q[k - 1]))
             current, iterations[k], _ = solver.solve_frame(start, yy[k], w[k])
@@ -676,10 +694,11 @@ def _model_positions(model, names, q) -> np.ndarray:
     return out
 
 
-def solve_marker_file(path, model: Model, markers, *, format: str | None = None, cutoff_hz: float | None = DEFAULT_CUTOFF_HZ, hold=None, max_gap_s: float = 0.1) -> IKResult:
+def solve_marker_file(path, model: Model, markers, *, format: str | None = None, cutoff_hz: float | None = DEFAULT_CUTOFF_HZ, hold=None, max_gap_s: float = 0.1,
+                      method: str = "sequential") -> IKResult:  # fmt: skip
     """:func:`solve_ik` of a .trc or .c3d file with a marker map (a TOML file or a :class:`MarkerMap`)."""
     from .io import read_marker_file
     from .markermap import read_marker_map
 
     marker_map = markers if isinstance(markers, MarkerMap) else read_marker_map(markers, model)
-    return solve_ik(model, read_marker_file(path, format=format), marker_map, hold=hold, cutoff_hz=cutoff_hz, max_gap_s=max_gap_s)
+    return solve_ik(model, read_marker_file(path, format=format), marker_map, hold=hold, cutoff_hz=cutoff_hz, max_gap_s=max_gap_s, method=method)

@@ -104,7 +104,7 @@ def solve_for_cli(args, model: Model) -> IKResult:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         ik = solve_marker_file(args.motion_file, model, args.markers, format=args.format, cutoff_hz=args.cutoff_hz,
-                               hold=parse_holds(args.hold), max_gap_s=args.max_gap_s)  # fmt: skip
+                               hold=parse_holds(args.hold), max_gap_s=args.max_gap_s, method=args.ik_method)  # fmt: skip
     for w in caught:  # one line each, as the command line's errors are
         print(f"shoulder solve: warning: {' '.join(str(w.message).split())}", file=sys.stderr)
     worst = np.nanmax(ik.residuals_mm) if np.isfinite(ik.residuals_mm).any() else float("nan")

@@ -541,3 +541,29 @@ def test_a_map_with_an_angle_file(tmp_path, model, raise120):
     (tmp_path / "map.toml").write_text('[markers]\naa = "AA"\n')
     with pytest.raises(MotionError, match="a.csv: a marker map applies to marker files"):
         shoulder.read_motion(tmp_path / "a.csv", model, markers=tmp_path / "map.toml")
+
+
+def test_batch_method_agrees_with_the_sequential_one(model):
+    """Key frames in order, the frames between as one batch: the same solution (to 0.02°), exact without noise."""
+    motion = elevation_motion(model, 150.0, start_deg=10.0, duration_s=1.5)
+    exact = solve_ik(model, trial(model, motion), mapping(model), hold=HELD, cutoff_hz=None, method="batch")
+    # without noise, what is left is below the step tolerance of 1e-4 rad (the steps shrink at least tenfold)
+    assert max(e[0] for e in rotation_errors_deg(model, motion.q, exact.q).values()) < np.rad2deg(1e-4)
+    markers = trial(model, motion, noise_m=1e-3, seed=3)
+    markers.positions_m["ts"][30:34] = np.nan
+    runs = {m: solve_ik(model, markers, mapping(model), hold=HELD, cutoff_hz=None, method=m) for m in ("sequential", "batch")}
+    assert max(e[0] for e in rotation_errors_deg(model, runs["sequential"].q, runs["batch"].q).values()) < 0.02
+    assert runs["batch"].constraint_m.max() < 1e-9
+    assert abs(runs["batch"].rms_mm() - runs["sequential"].rms_mm()) < 1e-4
+
+
+def test_batch_method_at_a_hinge_bound(model):
+    """Frames whose step crosses the elbow's range go back to the sequential solve, which pins the hinge."""
+    motion = elevation_motion(model, 60.0, duration_s=0.5)
+    names = (*NINE, "RS", "US")
+    j = model.joints["hu"]
+    q = motion.q.copy()
+    q[:, j.idx_q] = np.deg2rad(-20.0)
+    markers = trial(model, type(motion)(**{**motion.__dict__, "q": q}), names)
+    res = solve_ik(model, markers, mapping(model, names), cutoff_hz=None, hold={"clavicle_axial_rotation": "rhythm"}, method="batch")
+    np.testing.assert_allclose(res.q[:, j.idx_q], j.range_rad[0, 0], atol=1e-12)
