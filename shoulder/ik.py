@@ -234,6 +234,7 @@ class _Solver:
             if name in ("hu", "ru"):
                 jt = j[name]
                 self.bounds.append((kk, jt.idx_q, float(jt.range_rad[0, 0]), float(jt.range_rad[0, 1])))
+        self._bound_q = {col: iq for col, iq, _, _ in self.bounds}
         self.A = {b: np.asarray(f.rotation) for b, f in model.isb_frames.items()}
         U = np.array([[0.0, -self.u[2], self.u[1]], [self.u[2], 0.0, -self.u[0]], [-self.u[1], self.u[0], 0.0]])
         A2 = self.A["clavicle"][:, :2]
@@ -369,15 +370,9 @@ class _Solver:
         y = np.array([d * phi[0] - b * phi[1], a * phi[1] - b * phi[0]]) / det  # (GGᵀ)⁻¹ φ
         return pin.integrate(pm, q, self.T @ (-(y @ G)))
 
-    @property
-    def _bound_q(self):
-        return {col: iq for col, iq, _, _ in self.bounds}
-
     def project(self, q, max_iterations=20):
         """Minimum-norm Gauss-Newton steps on the free directions until both contact points are on the ellipsoid."""
-        k = self.k
-        zero_y, zero_w = np.zeros((k, 3)), np.zeros(k)
-        err = np.inf
+        zero_y, zero_w, err = np.zeros((self.k, 3)), np.zeros(self.k), np.inf
         for _ in range(max_iterations):
             _, _, phi, G = self.linearise(q, zero_y, zero_w)
             err = float(np.abs(phi).max())
@@ -694,8 +689,7 @@ def _model_positions(model, names, q) -> np.ndarray:
     return out
 
 
-def solve_marker_file(path, model: Model, markers, *, format: str | None = None, cutoff_hz: float | None = DEFAULT_CUTOFF_HZ, hold=None, max_gap_s: float = 0.1,
-                      method: str = "sequential") -> IKResult:  # fmt: skip
+def solve_marker_file(path, model: Model, markers, *, format=None, cutoff_hz=DEFAULT_CUTOFF_HZ, hold=None, max_gap_s=0.1, method="sequential") -> IKResult:
     """:func:`solve_ik` of a .trc or .c3d file with a marker map (a TOML file or a :class:`MarkerMap`)."""
     from .io import read_marker_file
     from .markermap import read_marker_map
