@@ -117,7 +117,7 @@ def main(argv=None) -> int:
             for k in range(args.runs):
                 t0 = time.perf_counter()
                 with contextlib.redirect_stdout(_io.StringIO()), contextlib.redirect_stderr(_io.StringIO()):
-                    code = cli(["solve", str(trc), "--markers", str(toml), "--hold", "elbow_flexion=0", "--gh", "clearance",
+                    code = cli(["solve", str(trc), "--markers", str(toml), "--hold", "elbow_flexion=0", "--gh", "clearance", "--ik-method", args.method,
                                 "--out", str(Path(tmp) / f"out{k}"), "--no-progress"])  # fmt: skip
                 pipeline.append(time.perf_counter() - t0)
                 assert code == 0
