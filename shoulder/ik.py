@@ -49,7 +49,7 @@ import pinocchio as pin
 
 from .errors import ConstraintError, MarkerMapError, MotionError, UndeterminedCoordinateWarning
 from .ik_motion import motion_from_solution
-from .io import DEFAULT_CUTOFF_HZ, Markers
+from .filters import DEFAULT_CUTOFF_HZ
 from .markermap import MarkerMap
 from .markerset import MarkerTerms, model_markers
 from .model import Model
@@ -528,7 +528,7 @@ def _check_patterns(solver, q0, y, missing, max_gap, t, labels, source):
 
 def solve_ik(
     model: Model,
-    trajectories: Markers,
+    trajectories,
     marker_map: MarkerMap,
     *,
     hold: Mapping[str, float | str] | None = None,
@@ -541,8 +541,9 @@ def solve_ik(
     Parameters
     ----------
     model : Model
-    trajectories : Markers
-        From :func:`shoulder.io.read_marker_file` (m, any laboratory axes; NaN or zeros for gaps).
+    trajectories : shoulder.io.Markers
+        From :func:`shoulder.io.read_marker_file` (m, any laboratory axes; NaN or zeros for gaps):
+        anything with ``t``, ``positions_m`` (label -> (n, 3)), ``rate_hz`` and ``source``.
     marker_map : MarkerMap
         File labels -> model markers, weights and the laboratory's vertical.
     hold : mapping, optional
@@ -687,12 +688,3 @@ def _model_positions(model, names, q) -> np.ndarray:
         pin.forwardKinematics(pm, pd, qk)
         out[k] = terms.positions(pd)
     return out
-
-
-def solve_marker_file(path, model: Model, markers, *, format=None, cutoff_hz=DEFAULT_CUTOFF_HZ, hold=None, max_gap_s=0.1, method="sequential") -> IKResult:
-    """:func:`solve_ik` of a .trc or .c3d file with a marker map (a TOML file or a :class:`MarkerMap`)."""
-    from .io import read_marker_file
-    from .markermap import read_marker_map
-
-    marker_map = markers if isinstance(markers, MarkerMap) else read_marker_map(markers, model)
-    return solve_ik(model, read_marker_file(path, format=format), marker_map, hold=hold, cutoff_hz=cutoff_hz, max_gap_s=max_gap_s, method=method)

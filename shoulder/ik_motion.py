@@ -15,7 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import JointRangeError, MotionError
-from .io import lowpass
+from .filters import lowpass
 from .model import Model
 from .motion import ANGLE_NAMES, Motion, _quat_to_matrix, check_joint_ranges, motion_from_angles, quaternion_xyzw
 from .rotations import matrix_to_euler

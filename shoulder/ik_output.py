@@ -99,7 +99,7 @@ def solve_for_cli(args, model: Model) -> IKResult:
     import sys
     import warnings
 
-    from .ik import solve_marker_file
+    from .io import solve_marker_file
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

@@ -30,6 +30,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import GeometryError, MotionError, ShoulderError
+from .filters import DEFAULT_CUTOFF_HZ, lowpass
 from .landmarks import clavicle_frame, humerus_frame, scapula_frame, thorax_frame
 from .model import Model
 from .motion import ANGLE_NAMES, Motion, joint_angles, motion_from_angles, parse_numbers, read_angles_csv, write_angles_csv
@@ -50,6 +51,7 @@ __all__ = [
     "read_marker_file",
     "read_markers",
     "read_motion",
+    "solve_marker_file",
     "write_markers",
     "write_motion",
     "write_sto",
@@ -69,8 +71,6 @@ are the hu and ru hinge angles.
 LANDMARKS = ("IJ", "C7", "T8", "PX", "SC", "AC", "AA", "TS", "AI", "EL", "EM", "GH")
 """Marker labels read from .trc and .c3d files. GH may be missing: it is then fitted."""
 
-DEFAULT_CUTOFF_HZ = 6.0
-"""Default cut-off of the marker low-pass filter, Hz (each of the two passes)."""
 
 _UNITS_M = {"m": 1.0, "cm": 1e-2, "mm": 1e-3}
 _THORAX_DEPTH_M = (0.03, 0.5)  # plausible |IJ − C7|, m: outside it the declared units are wrong
@@ -120,14 +120,22 @@ def read_motion(
     if fmt in ("mot", "sto"):
         return read_mot(path, model)
     if markers is not None:
-        from .ik import solve_marker_file
-
         return solve_marker_file(path, model, markers, format=fmt, cutoff_hz=cutoff_hz, hold=hold).motion
     markers = read_markers(path, format=fmt)
     return motion_from_markers(
         model, markers, cutoff_hz=cutoff_hz, clavicle_axial_rotation=clavicle_axial_rotation,
         elbow_flexion_deg=elbow_flexion_deg, forearm_pronation_deg=forearm_pronation_deg,
     )  # fmt: skip
+
+
+def solve_marker_file(path, model: Model, markers, *, format=None, cutoff_hz=DEFAULT_CUTOFF_HZ, hold=None, max_gap_s=0.1, method="sequential"):
+    """:func:`shoulder.ik.solve_ik` of a .trc or .c3d file with a marker map (a TOML file or a MarkerMap)."""
+    from .ik import solve_ik
+    from .markermap import MarkerMap, read_marker_map
+
+    marker_map = markers if isinstance(markers, MarkerMap) else read_marker_map(markers, model)
+    trajectories = read_marker_file(path, format=format)
+    return solve_ik(model, trajectories, marker_map, hold=hold, cutoff_hz=cutoff_hz, max_gap_s=max_gap_s, method=method)
 
 
 def write_motion(path: str | Path, motion: Motion, model: Model, *, format: str | None = None) -> Path:
@@ -514,43 +522,6 @@ def _read_c3d(path: Path):
         xyz[residuals[0].T < 0] = np.nan  # C3D marks an invalid sample by a negative residual
     t = (first + np.arange(xyz.shape[0])) / rate
     return t, {lab: xyz[:, i] for i, lab in enumerate(labels)}, rate, units
-
-
-# ----------------------------------------------------------------------------------------------
-# Filtering
-
-
-def lowpass(x, *, rate_hz: float, cutoff_hz: float) -> np.ndarray:
-    """Zero-lag low-pass filter along axis 0.
-
-    A 2nd-order Butterworth filter applied forwards and backwards (``scipy.signal.filtfilt``,
-    odd extension at the ends): no phase lag, 4th-order roll-off, gain 1/2 (−6 dB) at
-    ``cutoff_hz``. Without SciPy, a centred moving average of N = round(0.443 · rate / cutoff)
-    samples (odd; −3 dB near ``cutoff_hz``) with the ends padded by reflection. A cut-off at or
-    above the Nyquist frequency leaves ``x`` unchanged.
-    """
-    x = np.asarray(x, float)
-    if cutoff_hz is None or cutoff_hz >= 0.5 * rate_hz:
-        return x.copy()
-    if not cutoff_hz > 0:
-        raise ValueError(f"cutoff_hz={cutoff_hz!r}: must be a positive frequency")
-    try:
-        from scipy.signal import butter, filtfilt
-    except ImportError:
-        width = max(1, int(round(0.443 * rate_hz / cutoff_hz))) | 1
-        if width == 1:
-            return x.copy()
-        half = width // 2
-        if len(x) <= half:
-            raise MotionError(f"{len(x)} frames are too few for a {width}-sample moving average")
-        padded = np.concatenate([x[half:0:-1], x, x[-2 : -half - 2 : -1]], axis=0)
-        kernel = np.ones(width) / width
-        return np.apply_along_axis(lambda s: np.convolve(s, kernel, mode="valid"), 0, padded)
-    b, a = butter(2, cutoff_hz / (0.5 * rate_hz))
-    padlen = 3 * max(len(a), len(b))
-    if len(x) <= padlen:
-        raise MotionError(f"{len(x)} frames are too few to filter (at least {padlen + 1}); pass cutoff_hz=None (--cutoff-hz none)")
-    return filtfilt(b, a, x, axis=0)
 
 
 # ----------------------------------------------------------------------------------------------

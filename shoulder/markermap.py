@@ -27,7 +27,6 @@ from typing import Mapping
 import numpy as np
 
 from .errors import MarkerMapError
-from .io import Markers
 from .model import Model
 
 __all__ = ["MarkerMap", "MarkerMapError", "read_marker_map"]
@@ -94,8 +93,8 @@ class MarkerMap:
             raise MarkerMapError(f"{source}: up = {up!r}: the laboratory's vertical axis must be \"x\", \"y\" or \"z\"")
         return cls(markers=markers, weights=weights, up=None if up is None else up.lower(), source=source)
 
-    def select(self, trajectories: Markers) -> dict[str, np.ndarray]:
-        """The mapped trajectories (n, 3), m, by file label; every mapped label must be in the file."""
+    def select(self, trajectories) -> dict[str, np.ndarray]:
+        """The mapped trajectories (n, 3), m, by file label, from a :class:`shoulder.io.Markers`; every mapped label must be in it."""
         missing = [label for label in self.markers if label not in trajectories.positions_m]
         if missing:
             have = ", ".join(trajectories.positions_m) or "no markers"

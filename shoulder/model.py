@@ -314,9 +314,9 @@ def load_model(
     biologically inspired glenohumeral joint. Med Eng Phys 38(9):969-977, 2016.
     """
     if subject is not None:
-        from .scaling import read_subject
+        from .subject_file import read_subject_file
 
-        mass_kg, height_m = dataclasses.astuple(read_subject(subject))
+        mass_kg, height_m = read_subject_file(subject)
     for name, value, lo, hi in (("mass_kg", mass_kg, 20.0, 250.0), ("height_m", height_m, 1.0, 2.5)):
         if not np.isfinite(value) or not lo <= value <= hi:
             raise ValueError(f"{name}={value!r} is outside the range this model can be scaled to ({lo} to {hi})")

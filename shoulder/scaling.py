@@ -24,15 +24,14 @@ from typing import Mapping
 import numpy as np
 
 from .errors import MarkerMapError, MotionError
-from .io import Markers
 from .markermap import MarkerMap
 from .markerset import model_markers
 from .model import Model, Subject
+from .subject_file import SUBJECT_FORMAT, read_subject_file
 from .thorax_fit import missing_samples
 
 __all__ = ["ScaleFit", "fit_scale", "read_subject", "write_subject"]
 
-SUBJECT_FORMAT = "shoulder-subject-1"
 _PLAUSIBLE = (0.6, 1.6)  # a scale factor outside this range means wrong units or labels
 
 
@@ -65,8 +64,8 @@ class ScaleFit:
         return self.length_scale * self.reference_height_m
 
 
-def fit_scale(model: Model, trajectories: Markers, marker_map: MarkerMap, *, frames: int | None = None) -> ScaleFit:
-    """Fit body scale factors from a static trial (the first ``frames`` frames, or all).
+def fit_scale(model: Model, trajectories, marker_map: MarkerMap, *, frames: int | None = None) -> ScaleFit:
+    """Fit body scale factors from a static trial (a :class:`shoulder.io.Markers`; the first ``frames`` frames, or all).
 
     Raises
     ------
@@ -136,16 +135,5 @@ def write_subject(path: str | Path, fit: ScaleFit, *, mass_kg: float) -> Path:
 
 def read_subject(path: str | Path) -> Subject:
     """The body mass and stature of a subject file written by :func:`write_subject`."""
-    path = Path(path)
-    try:
-        raw = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise MotionError(f"{path}: subject file not found") from None
-    except (json.JSONDecodeError, UnicodeDecodeError):
-        raise MotionError(f"{path}: not a subject file (JSON written by `shoulder scale`)") from None
-    if not isinstance(raw, dict) or raw.get("format") != SUBJECT_FORMAT:
-        raise MotionError(f"{path}: not a subject file: its format is {raw.get('format') if isinstance(raw, dict) else None!r}, expected {SUBJECT_FORMAT!r}")
-    try:
-        return Subject(mass_kg=float(raw["mass_kg"]), height_m=float(raw["height_m"]))
-    except (KeyError, TypeError, ValueError):
-        raise MotionError(f"{path}: the subject file needs numbers mass_kg and height_m") from None
+    mass_kg, height_m = read_subject_file(path)
+    return Subject(mass_kg=mass_kg, height_m=height_m)
