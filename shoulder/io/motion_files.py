@@ -38,6 +38,7 @@ from shoulder.kinematics import (
     joint_angles,
     motion_from_angles,
 )
+from shoulder.math.filters import DEFAULT_CUTOFF_HZ, lowpass
 from shoulder.math.landmarks import (
     clavicle_frame,
     humerus_frame,
@@ -45,7 +46,7 @@ from shoulder.math.landmarks import (
     thorax_frame,
 )
 from shoulder.math.rotations import euler_to_matrix, matrix_to_euler
-from shoulder.model import Model
+from shoulder.model.model import Model
 
 __all__ = [
     "DAS4_COORDINATES",
@@ -59,8 +60,10 @@ __all__ = [
     "landmark_trajectories",
     "lowpass",
     "motion_from_markers",
+    "read_marker_file",
     "read_markers",
     "read_motion",
+    "solve_marker_file",
     "write_markers",
     "write_motion",
     "write_opensim_table",
@@ -81,8 +84,6 @@ are the hu and ru hinge angles.
 LANDMARKS = ("IJ", "C7", "T8", "PX", "SC", "AC", "AA", "TS", "AI", "EL", "EM", "GH")
 """Marker labels read from .trc and .c3d files. GH may be missing: it is then fitted."""
 
-DEFAULT_CUTOFF_HZ = 6.0
-"""Default cut-off of the marker low-pass filter, Hz (each of the two passes)."""
 
 _UNITS_M = {"m": 1.0, "cm": 1e-2, "mm": 1e-3}
 _THORAX_DEPTH_M = (0.03, 0.5)  # plausible |IJ − C7|, m: outside it the declared units are wrong
@@ -104,11 +105,16 @@ def read_motion(
     clavicle_axial_rotation: str | float = "rhythm",
     elbow_flexion_deg: float = 0.0,
     forearm_pronation_deg: float = 90.0,
+    markers=None,
+    hold=None,
 ) -> Motion:
     """A motion from a file of any of :data:`FORMATS` (chosen by ``format`` or the suffix).
 
     ``cutoff_hz``, ``clavicle_axial_rotation``, ``elbow_flexion_deg`` and
     ``forearm_pronation_deg`` apply to marker files only (see :func:`motion_from_markers`).
+    With ``markers`` (a marker map file or :class:`shoulder.kinematics.marker_map.MarkerMap`), a marker
+    file is solved by inverse kinematics instead (:func:`shoulder.kinematics.ik.solve_marker_file`, which
+    takes ``cutoff_hz`` and ``hold``); without it the labels must be the landmarks' own names.
 
     Raises
     ------
@@ -120,15 +126,29 @@ def read_motion(
     fmt = _format_of(path, format)
     if not path.is_file():
         raise MotionError(f"{path}: file not found")
+    if markers is not None and fmt not in ("trc", "c3d"):
+        raise MotionError(f"{path}: a marker map applies to marker files (.trc, .c3d), not to .{fmt}")
     if fmt == "csv":
         return read_angles_csv(path, model)
     if fmt in ("mot", "sto"):
         return read_mot(path, model)
+    if markers is not None:
+        return solve_marker_file(path, model, markers, format=fmt, cutoff_hz=cutoff_hz, hold=hold).motion
     markers = read_markers(path, format=fmt)
     return motion_from_markers(
         model, markers, cutoff_hz=cutoff_hz, clavicle_axial_rotation=clavicle_axial_rotation,
         elbow_flexion_deg=elbow_flexion_deg, forearm_pronation_deg=forearm_pronation_deg,
     )  # fmt: skip
+
+
+def solve_marker_file(path, model: Model, markers, *, format=None, cutoff_hz=DEFAULT_CUTOFF_HZ, hold=None, max_gap_s=0.1, method="sequential"):
+    """:func:`shoulder.kinematics.ik.solve_ik` of a .trc or .c3d file with a marker map (a TOML file or a MarkerMap)."""
+    from shoulder.kinematics.ik import solve_ik
+    from shoulder.kinematics.marker_map import MarkerMap, read_marker_map
+
+    marker_map = markers if isinstance(markers, MarkerMap) else read_marker_map(markers, model)
+    trajectories = read_marker_file(path, format=format)
+    return solve_ik(model, trajectories, marker_map, hold=hold, cutoff_hz=cutoff_hz, max_gap_s=max_gap_s, method=method)
 
 
 def write_motion(path: str | Path, motion: Motion, model: Model, *, format: str | None = None) -> Path:
@@ -354,6 +374,38 @@ def read_markers(path: str | Path, *, format: str | None = None) -> Markers:
     landmark's name. Raises :class:`MotionError` for a missing landmark, a missing or NaN
     coordinate (naming the marker and the frame), unknown units, or a truncated file.
     """
+    raw = read_marker_file(path, format=format)
+    path, t, named = Path(raw.source), raw.t, raw.positions_m
+    missing = [n for n in LANDMARKS if n != "GH" and n not in named]
+    if missing:
+        raise MotionError(f"{path}: marker(s) {', '.join(missing)} missing; the file has {', '.join(named) or 'no markers'}, and needs {', '.join(LANDMARKS[:-1])} (GH optional)")
+    out = {}
+    for name in LANDMARKS:
+        if name not in named:
+            continue
+        xyz = named[name]
+        bad = ~np.isfinite(xyz).all(axis=1)
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise MotionError(f"{path}: marker {name} is missing or NaN at frame {k} (t = {t[k]:.4g} s) and {int(bad.sum()) - 1} other frame(s); fill the gaps before reading the motion")
+        out[name] = xyz
+    depth = float(np.median(np.linalg.norm(out["IJ"] - out["C7"], axis=1)))
+    lo, hi = _THORAX_DEPTH_M
+    if not lo <= depth <= hi:
+        raise MotionError(f"{path}: with the file's declared units the IJ-C7 distance is {depth:.4g} m, not a human thorax ({lo}-{hi} m); check the units of the file")
+    if len(t) > 1 and np.any(np.diff(t) <= 0):
+        k = int(np.argmax(np.diff(t) <= 0)) + 1
+        raise MotionError(f"{path}: time does not increase at frame {k} (t = {t[k]:.6g} s)")
+    return Markers(t=t, positions_m=out, rate_hz=raw.rate_hz, source=str(path))
+
+
+def read_marker_file(path: str | Path, *, format: str | None = None) -> Markers:
+    """Every trajectory of a .trc or .c3d file, in metres, gaps kept as NaN.
+
+    Labels lose a subject prefix (``Subject:IJ`` becomes ``IJ``; the first of two equal names
+    is kept). Unlike :func:`read_markers`, no label is required and nothing is checked beyond
+    the file's structure and units; :mod:`shoulder.markermap` maps the labels to model markers.
+    """
     path = Path(path)
     fmt = _format_of(path, format)
     if not path.is_file():
@@ -367,31 +419,10 @@ def read_markers(path: str | Path, *, format: str | None = None) -> Markers:
     unit = units.strip().lower()
     if unit not in _UNITS_M:
         raise MotionError(f"{path}: unknown marker units {units!r}; expected one of {', '.join(_UNITS_M)}")
-    scale = _UNITS_M[unit]
     named = {}
     for label, xyz in positions.items():
-        named.setdefault(label.split(":")[-1].strip(), xyz)
-    missing = [n for n in LANDMARKS if n != "GH" and n not in named]
-    if missing:
-        raise MotionError(f"{path}: marker(s) {', '.join(missing)} missing; the file has {', '.join(named) or 'no markers'}, and needs {', '.join(LANDMARKS[:-1])} (GH optional)")
-    out = {}
-    for name in LANDMARKS:
-        if name not in named:
-            continue
-        xyz = named[name] * scale
-        bad = ~np.isfinite(xyz).all(axis=1)
-        if bad.any():
-            k = int(np.argmax(bad))
-            raise MotionError(f"{path}: marker {name} is missing or NaN at frame {k} (t = {t[k]:.4g} s) and {int(bad.sum()) - 1} other frame(s); fill the gaps before reading the motion")
-        out[name] = xyz
-    depth = float(np.median(np.linalg.norm(out["IJ"] - out["C7"], axis=1)))
-    lo, hi = _THORAX_DEPTH_M
-    if not lo <= depth <= hi:
-        raise MotionError(f"{path}: with the declared units {units!r} the IJ-C7 distance is {depth:.4g} m, not a human thorax ({lo}-{hi} m); check the units of the file")
-    if len(t) > 1 and np.any(np.diff(t) <= 0):
-        k = int(np.argmax(np.diff(t) <= 0)) + 1
-        raise MotionError(f"{path}: time does not increase at frame {k} (t = {t[k]:.6g} s)")
-    return Markers(t=t, positions_m=out, rate_hz=float(rate), source=str(path))
+        named.setdefault(label.split(":")[-1].strip(), xyz * _UNITS_M[unit])
+    return Markers(t=t, positions_m=named, rate_hz=float(rate), source=str(path))
 
 
 def _read_trc(path: Path):
@@ -504,43 +535,6 @@ def _read_c3d(path: Path):
         xyz[residuals[0].T < 0] = np.nan  # C3D marks an invalid sample by a negative residual
     t = (first + np.arange(xyz.shape[0])) / rate
     return t, {lab: xyz[:, i] for i, lab in enumerate(labels)}, rate, units
-
-
-# ----------------------------------------------------------------------------------------------
-# Filtering
-
-
-def lowpass(x, *, rate_hz: float, cutoff_hz: float) -> np.ndarray:
-    """Zero-lag low-pass filter along axis 0.
-
-    A 2nd-order Butterworth filter applied forwards and backwards (``scipy.signal.filtfilt``,
-    odd extension at the ends): no phase lag, 4th-order roll-off, gain 1/2 (−6 dB) at
-    ``cutoff_hz``. Without SciPy, a centred moving average of N = round(0.443 · rate / cutoff)
-    samples (odd; −3 dB near ``cutoff_hz``) with the ends padded by reflection. A cut-off at or
-    above the Nyquist frequency leaves ``x`` unchanged.
-    """
-    x = np.asarray(x, float)
-    if cutoff_hz is None or cutoff_hz >= 0.5 * rate_hz:
-        return x.copy()
-    if not cutoff_hz > 0:
-        raise ValueError(f"cutoff_hz={cutoff_hz!r}: must be a positive frequency")
-    try:
-        from scipy.signal import butter, filtfilt
-    except ImportError:
-        width = max(1, int(round(0.443 * rate_hz / cutoff_hz))) | 1
-        if width == 1:
-            return x.copy()
-        half = width // 2
-        if len(x) <= half:
-            raise MotionError(f"{len(x)} frames are too few for a {width}-sample moving average")
-        padded = np.concatenate([x[half:0:-1], x, x[-2 : -half - 2 : -1]], axis=0)
-        kernel = np.ones(width) / width
-        return np.apply_along_axis(lambda s: np.convolve(s, kernel, mode="valid"), 0, padded)
-    b, a = butter(2, cutoff_hz / (0.5 * rate_hz))
-    padlen = 3 * max(len(a), len(b))
-    if len(x) <= padlen:
-        raise MotionError(f"{len(x)} frames are too few to filter (at least {padlen + 1}); pass cutoff_hz=None (--cutoff-hz none)")
-    return filtfilt(b, a, x, axis=0)
 
 
 # ----------------------------------------------------------------------------------------------

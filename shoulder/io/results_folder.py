@@ -157,6 +157,7 @@ def write_results(
     format: str = "csv",  # noqa: A002  (the CLI's --format)
     plots: bool = True,
     page: Callable[[Mapping[str, Results], Path], None] | None = None,
+    extra_files: Callable[[Path], None] | None = None,
 ) -> Path:
     """Write a results folder atomically (its layout: this module's docstring and :mod:`shoulder.io.results_layout`).
 
@@ -185,6 +186,9 @@ def write_results(
         ``page(results_by_name, path)`` writes the viewer's offline page ``viewer.html``, e.g.
         :func:`shoulder.viewer.page_writer` (the files layer does not import the viewer). A page that
         fails is skipped and noted under ``skipped``: the results are never lost for it.
+    extra_files : callable, optional
+        ``extra_files(folder)`` writes a study's own files at the top level (the inverse kinematics'
+        residuals and coordinates, say), inside the same atomic write.
 
     Returns
     -------
@@ -222,6 +226,8 @@ def write_results(
                 write_plots(named, tmp)
             except ImportError:
                 skipped.append("plots (pip install matplotlib)")
+        if extra_files is not None:
+            extra_files(tmp)
         if page is not None:
             _viewer_page(page, named, tmp, skipped)
         meta = _metadata(named, parameters or {}, command, skipped)

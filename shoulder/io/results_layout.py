@@ -56,6 +56,10 @@ FILES: tuple[FileDoc, ...] = (
     FileDoc("", "metadata.json", "what was run: command, model data hash, subject, muscle set, motion, every option of "
             "each solve, the study's parameters, peak figures, parts skipped, package versions"),  # fmt: skip
     FileDoc("", "viewer.html", "the animated 3-D scene, one offline page: open it in a browser"),
+    FileDoc("", "ik_residuals_mm", "inverse kinematics: per frame and mapped marker, the distance between the measured and the model marker (NaN in a gap)", "mm"),
+    FileDoc("", "ik_coordinates.mot", "inverse kinematics: the solved coordinates, an OpenSim motion file (DAS4 coordinate names)", "deg"),
+    FileDoc("", "ik_angles.csv", "inverse kinematics: the solved ISB angles (the table shoulder.read_angles_csv reads)", "deg"),
+    FileDoc("", "ik_residuals.png", "inverse kinematics: the residual of each marker over time", "mm"),
     FileDoc("", "gh_force.png", "GH reaction (force of the glenoid on the humerus): components and magnitude", "N", ISB_SCAPULA),
     FileDoc("", "translation.png", "head-centre translation from the glenoid centre, and its path in the glenoid plane", "mm", ISB_SCAPULA),
     FileDoc("", "muscle_forces.png", "the ten strongest muscles (sum of their bundles)", "N"),

@@ -27,6 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
+from types import MappingProxyType
 from typing import Mapping
 
 import numpy as np
@@ -142,6 +143,8 @@ class Model:
     source: Mapping[str, str] = field(default_factory=dict)
     muscle_set: MuscleSet | None = None
     p_radius_hand: np.ndarray = field(default_factory=lambda: frozen(np.zeros(3)))
+    markers: Mapping[str, Point] = field(default_factory=lambda: MappingProxyType({}))
+    """Markers added by the user (:func:`shoulder.model.markers.with_markers`), positions scaled to the subject."""
 
     @cached_property
     def body_joint_ids(self) -> tuple[int, ...]:
