@@ -1,4 +1,4 @@
-"""Tests of tools/import_das4.py and of the files it wrote (urdf/, meshes/).
+"""Tests of tools/import_das4.py (the package tools/das4) and of the files it wrote (urdf/, meshes/).
 
 The tests that re-run the importer need the DAS4 source data in ``../shared`` (or
 ``$SHOULDER_SHARED_DIR``); the others check the committed files alone.
@@ -9,6 +9,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
+import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -16,6 +17,13 @@ import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+if str(REPO / "tools") not in sys.path:
+    sys.path.insert(0, str(REPO / "tools"))  # the importer's package, tools/das4, as tools/import_das4.py does
+
+from das4 import cli, meshes, muscles, skeleton, writers  # noqa: E402  (after the path above)
+from das4.build import build  # noqa: E402
+from das4.osim import DataFileError, Osim  # noqa: E402
+
 URDF = REPO / "urdf" / "shoulder.urdf"
 JSON = REPO / "urdf" / "shoulder.json"
 DELFT = REPO / "urdf" / "muscles_delft.json"
@@ -32,6 +40,7 @@ def _shared_dir() -> Path:
 
 
 def _load_importer():
+    """The command, tools/import_das4.py, loaded as a module (it puts tools/ on the module path)."""
     spec = importlib.util.spec_from_file_location("import_das4", REPO / "tools" / "import_das4.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -119,19 +128,19 @@ def test_missing_body_names_file_and_body(importer, source, tmp_path):
     objects.remove(objects.find("Body[@name='scapula_r']"))
     broken = tmp_path / "das4_v4.osim"
     tree.write(broken)
-    with pytest.raises(importer.DataFileError, match="scapula_r") as info:
+    with pytest.raises(DataFileError, match="scapula_r") as info:
         importer.main(["--source", str(tmp_path), "--out", str(tmp_path / "out"), "--quiet"])
     assert str(broken) in str(info.value)
     assert not (tmp_path / "out").exists()
 
 
-def test_missing_marker_names_it(importer, source, tmp_path):
+def test_missing_marker_names_it(source, tmp_path):
     tree = ET.parse(source / "das4_v4.osim")
     objects = tree.getroot().find("Model/MarkerSet/objects")
     objects.remove(objects.find("Marker[@name='TS']"))
     tree.write(tmp_path / "das4_v4.osim")
-    with pytest.raises(importer.DataFileError, match="marker 'TS' not found"):
-        importer.build(tmp_path)
+    with pytest.raises(DataFileError, match="marker 'TS' not found"):
+        build(tmp_path)
 
 
 # --------------------------------------------------------------------------- frame mapping
@@ -149,8 +158,8 @@ def test_euler_chain_conjugation(last_axis):
     assert np.isclose(np.linalg.det(M), 1.0)
 
 
-def test_joint_ranges_follow_the_mapping(importer, source, meta):
-    osim = importer.Osim(source / "das4_v4.osim")
+def test_joint_ranges_follow_the_mapping(source, meta):
+    osim = Osim(source / "das4_v4.osim")
     for name, chain in (("sc", ("sc1", "sc2", "sc3")), ("ac", ("ac1", "ac2", "ac3")), ("gh", ("gh1", "gh2", "gh3"))):
         j = meta["joints"][name]
         file_ranges = []
@@ -163,7 +172,7 @@ def test_joint_ranges_follow_the_mapping(importer, source, meta):
             assert lo <= hi
 
 
-def test_default_pose_matches_file_chain(importer, source, meta):
+def test_default_pose_matches_file_chain(source, meta):
     """Pinocchio with the JSON's ISB default angles places the scapula where DAS4's chain does."""
     pin = pytest.importorskip("pinocchio")
     model = pin.buildModelFromUrdf(str(URDF))
@@ -178,7 +187,7 @@ def test_default_pose_matches_file_chain(importer, source, meta):
         idx = model.getJointId(name)
         q[model.idx_qs[idx] + 3 : model.idx_qs[idx] + 7] = pin.Quaternion(R).coeffs()
     pin.forwardKinematics(model, data, q)
-    osim = importer.Osim(source / "das4_v4.osim")
+    osim = Osim(source / "das4_v4.osim")
     R_file, p_file = np.eye(3), np.zeros(3)
     for jn in ("sc1", "sc2", "sc3", "ac1", "ac2", "ac3", "gh1", "gh2", "gh3"):
         fr = osim.joint_frames(jn)
@@ -360,31 +369,31 @@ def test_scapular_markers_dorsal_and_contacts_on_bone(meta):
 # --------------------------------------------------------------------------- importer helpers
 
 
-def test_physical_inertia_fixes_only_what_is_wrong(importer):
+def test_physical_inertia_fixes_only_what_is_wrong():
     good = np.diag([1.0, 2.0, 2.5])
-    same, changed = importer.physical_inertia(good)
+    same, changed = skeleton.physical_inertia(good)
     assert not changed and same is good
     rng = np.random.default_rng(7)
     Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
     bad = Q @ np.diag([0.1, 1.0, 2.0]) @ Q.T
-    fixed, changed = importer.physical_inertia(bad)
+    fixed, changed = skeleton.physical_inertia(bad)
     assert changed
     np.testing.assert_allclose(np.linalg.eigvalsh(fixed), [1.0, 1.0, 2.0], atol=1e-12)
     np.testing.assert_array_equal(fixed, fixed.T)
 
 
-def test_ellipsoid_distance_closed_form(importer):
+def test_ellipsoid_distance_closed_form():
     centre, radii = np.array([0.1, -0.2, 0.3]), np.array([0.5, 0.5, 0.5])
-    f, d = importer.ellipsoid_distance(centre + [0.6, 0.0, 0.0], centre, radii)
+    f, d = skeleton.ellipsoid_distance(centre + [0.6, 0.0, 0.0], centre, radii)
     assert f == pytest.approx(0.44) and d == pytest.approx(0.1)
-    f, d = importer.ellipsoid_distance(centre + [0.0, 0.0, -0.2], centre, radii)
+    f, d = skeleton.ellipsoid_distance(centre + [0.0, 0.0, -0.2], centre, radii)
     assert f == pytest.approx(-0.84) and d == pytest.approx(-0.3)
     # On the short axis of an ellipsoid the closest point is the axis' end.
-    f, d = importer.ellipsoid_distance([0.0, 0.0, 0.25], np.zeros(3), np.array([0.3, 0.4, 0.2]))
+    f, d = skeleton.ellipsoid_distance([0.0, 0.0, 0.25], np.zeros(3), np.array([0.3, 0.4, 0.2]))
     assert d == pytest.approx(0.05)
 
 
-def test_vtp_polygons_are_fanned(importer, tmp_path):
+def test_vtp_polygons_are_fanned(tmp_path):
     vtp = tmp_path / "quad.vtp"
     vtp.write_text(
         '<?xml version="1.0"?><VTKFile type="PolyData"><PolyData>'
@@ -395,20 +404,20 @@ def test_vtp_polygons_are_fanned(importer, tmp_path):
         '<DataArray type="Int32" Name="offsets" format="ascii">4 7</DataArray>'
         "</Polys></Piece></PolyData></VTKFile>"
     )
-    verts, tris = importer.read_vtp(vtp)
+    verts, tris = meshes.read_vtp(vtp)
     assert verts.shape == (5, 3)
     assert tris.tolist() == [[0, 1, 2], [0, 2, 3], [1, 4, 2]]
-    data = importer.stl_bytes(verts, tris)
+    data = writers.stl_bytes(verts, tris)
     assert len(data) == 84 + 50 * 3
     normals = np.frombuffer(data[84:], dtype=[("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")])["n"]
     np.testing.assert_allclose(normals, [[0, 0, 1]] * 3)
 
 
-def test_default_source_follows_env(importer, monkeypatch, tmp_path):
+def test_default_source_follows_env(monkeypatch, tmp_path):
     monkeypatch.setenv("SHOULDER_SHARED_DIR", str(tmp_path))
-    assert importer.default_source() == tmp_path / "data" / "das4-arm-model"
-    with pytest.raises(importer.DataFileError, match="das4_v4.osim: file not found"):
-        importer.build(importer.default_source())
+    assert cli.default_source() == tmp_path / "data" / "das4-arm-model"
+    with pytest.raises(DataFileError, match="das4_v4.osim: file not found"):
+        build(cli.default_source())
 
 
 # --------------------------------------------------------------------------- muscles
@@ -462,7 +471,7 @@ def test_every_delft_element_in_one_quental_bundle(delft, quental):
     assert set(merged) <= {b["name"] for b in delft["bundles"]}
 
 
-def test_quental_bundles_recomputed_from_delft(delft, quental, importer):
+def test_quental_bundles_recomputed_from_delft(delft, quental):
     """Merged values from the Delft file: forces summed, lengths force-weighted, points averaged."""
     by_name = {b["name"]: b for b in delft["bundles"]}
     checked_heads = set()
@@ -487,21 +496,21 @@ def test_quental_bundles_recomputed_from_delft(delft, quental, importer):
                 w for w in q["wraps"]
                 if k in (w["segment"], w["segment"] + 1)
                 and q["points"][k]["body"] == quental["wrap_objects"][w["object"]]["body"]
-                and importer.wrap_depth(quental["wrap_objects"][w["object"]], mean)[0] < 0
+                and muscles.wrap_depth(quental["wrap_objects"][w["object"]], mean)[0] < 0
             ]
             if lifted_from:  # the average fell inside the obstacle: it was lifted to its surface
                 obj = quental["wrap_objects"][lifted_from[0]["object"]]
-                depth, _ = importer.wrap_depth(obj, np.array(p["position"]))
+                depth, _ = muscles.wrap_depth(obj, np.array(p["position"]))
                 # radially to the margin: exactly for spheres and cylinders; for the ellipsoid along the
                 # centre ray, so its normal distance is at most the margin
-                assert 0.0 < depth <= importer.LIFT_MARGIN_M + 1e-9, (q["name"], k, depth)
+                assert 0.0 < depth <= muscles.LIFT_MARGIN_M + 1e-9, (q["name"], k, depth)
                 continue
             np.testing.assert_allclose(p["position"], mean, rtol=1e-9, atol=1e-12)
     assert len(checked_heads) == 5
 
 
 @pytest.mark.parametrize("set_name", ["delft", "quental"])
-def test_wrapped_end_points_lie_outside_their_obstacle(set_name, delft, quental, importer):
+def test_wrapped_end_points_lie_outside_their_obstacle(set_name, delft, quental):
     """The lift: every end point of a wrapped segment on the obstacle's body is at least 0.5 mm outside it,
     and the DAS4 triceps insertions that were inside the elbow cylinder now sit exactly 0.5 mm outside."""
     doc = {"delft": delft, "quental": quental}[set_name]
@@ -512,9 +521,9 @@ def test_wrapped_end_points_lie_outside_their_obstacle(set_name, delft, quental,
             for k in (w["segment"], w["segment"] + 1):
                 if b["points"][k]["body"] != obj["body"]:
                     continue
-                depth, _ = importer.wrap_depth(obj, np.array(b["points"][k]["position"]))
+                depth, _ = muscles.wrap_depth(obj, np.array(b["points"][k]["position"]))
                 assert depth >= 0.0, (b["name"], k, depth)  # nothing inside; lifted points sit at the margin
-                lifted += abs(depth - importer.LIFT_MARGIN_M) < 1e-9
+                lifted += abs(depth - muscles.LIFT_MARGIN_M) < 1e-9
     assert lifted >= (15 if set_name == "delft" else 5)
 
 
@@ -565,23 +574,23 @@ def test_wrap_segments(delft):
     assert segments[("bic_l", "inf_sup_sub")] == 0
 
 
-def test_assign_wrap_segments(importer):
+def test_assign_wrap_segments():
     w = [{"object": "a", "range": None}, {"object": "b", "range": None}]
-    assert importer.assign_wrap_segments(["scapula", "humerus", "humerus", "radius"], w, "x") == [0, 2]
+    assert muscles.assign_wrap_segments(["scapula", "humerus", "humerus", "radius"], w, "x") == [0, 2]
     ranged = [{"object": "a", "range": (2, 4)}]
-    assert importer.assign_wrap_segments(["scapula", "humerus", "humerus", "radius"], ranged, "x") == [2]
-    with pytest.raises(importer.DataFileError, match="wrap 'b'"):
-        importer.assign_wrap_segments(["scapula", "humerus"], w, "x")
+    assert muscles.assign_wrap_segments(["scapula", "humerus", "humerus", "radius"], ranged, "x") == [2]
+    with pytest.raises(DataFileError, match="wrap 'b'"):
+        muscles.assign_wrap_segments(["scapula", "humerus"], w, "x")
 
 
-def test_hamilton_apportionment(importer):
-    assert importer.hamilton(5, [1, 10, 10]) == [1, 2, 2]  # quota below one: one seat, the rest re-apportioned
-    assert importer.hamilton(3, [2, 2]) == [2, 1]  # an exact tie goes to the earlier unit
-    assert importer.hamilton(10, [5, 3, 2]) == [5, 3, 2]
-    assert importer.split_sizes(11, 6) == [2, 2, 2, 2, 2, 1]
-    assert importer.split_sizes(3, 2) == [2, 1]
-    assert importer.element_head("trap_scap10") == "trap_scap" and importer.element_head("bic_l") == "bic_l"
-    assert importer.element_head("pect_maj_t_6") == "pect_maj_t"
+def test_hamilton_apportionment():
+    assert muscles.hamilton(5, [1, 10, 10]) == [1, 2, 2]  # quota below one: one seat, the rest re-apportioned
+    assert muscles.hamilton(3, [2, 2]) == [2, 1]  # an exact tie goes to the earlier unit
+    assert muscles.hamilton(10, [5, 3, 2]) == [5, 3, 2]
+    assert muscles.split_sizes(11, 6) == [2, 2, 2, 2, 2, 1]
+    assert muscles.split_sizes(3, 2) == [2, 1]
+    assert muscles.element_head("trap_scap10") == "trap_scap" and muscles.element_head("bic_l") == "bic_l"
+    assert muscles.element_head("pect_maj_t_6") == "pect_maj_t"
 
 
 def _docs_block(text: str) -> str:
@@ -591,13 +600,13 @@ def _docs_block(text: str) -> str:
     return text.split(start, 1)[1].split(end, 1)[0]
 
 
-def test_docs_table_matches_importer(importer, quental):
-    assert _docs_block(MUSCLES_DOC.read_text(encoding="utf-8")) == importer.quental_table(quental)
+def test_docs_table_matches_importer(quental):
+    assert _docs_block(MUSCLES_DOC.read_text(encoding="utf-8")) == muscles.quental_table(quental)
 
 
 def test_print_table_option(importer, source, quental, capsys, tmp_path):
     assert importer.main(["--source", str(source), "--out", str(tmp_path / "out"), "--print-table"]) == 0
-    assert capsys.readouterr().out == importer.quental_table(quental)
+    assert capsys.readouterr().out == muscles.quental_table(quental)
     assert not (tmp_path / "out").exists()
 
 
@@ -610,46 +619,46 @@ def _modified_osim(source: Path, tmp_path: Path, element: str, edit) -> Path:
     return tmp_path / "das4_v4.osim"
 
 
-def test_negative_force_names_the_element(importer, source, tmp_path):
+def test_negative_force_names_the_element(source, tmp_path):
     def edit(e):
         e.find("max_isometric_force").text = "-446"
 
     broken = _modified_osim(source, tmp_path, "delt_scap_3", edit)
-    with pytest.raises(importer.DataFileError, match="delt_scap_3.*max_isometric_force -446 is not positive") as info:
-        importer.build(tmp_path)
+    with pytest.raises(DataFileError, match="delt_scap_3.*max_isometric_force -446 is not positive") as info:
+        build(tmp_path)
     assert str(broken) in str(info.value)
 
 
-def test_moving_path_point_is_refused(importer, source, tmp_path):
+def test_moving_path_point_is_refused(source, tmp_path):
     def edit(e):
         e.find("GeometryPath/PathPointSet/objects")[0].tag = "MovingPathPoint"
 
     _modified_osim(source, tmp_path, "infra_2", edit)
-    with pytest.raises(importer.DataFileError, match="infra_2.*MovingPathPoint"):
-        importer.build(tmp_path)
+    with pytest.raises(DataFileError, match="infra_2.*MovingPathPoint"):
+        build(tmp_path)
 
 
-def test_unknown_wrap_object_and_body_are_refused(importer, source, tmp_path):
+def test_unknown_wrap_object_and_body_are_refused(source, tmp_path):
     def edit(e):
         e.find("GeometryPath/PathWrapSet/objects/PathWrap/wrap_object").text = "no_such_cylinder"
 
     _modified_osim(source, tmp_path, "supra_1", edit)
-    with pytest.raises(importer.DataFileError, match="supra_1.*no_such_cylinder"):
-        importer.build(tmp_path)
+    with pytest.raises(DataFileError, match="supra_1.*no_such_cylinder"):
+        build(tmp_path)
 
     def edit_body(e):
         e.find("GeometryPath/PathPointSet/objects/PathPoint/socket_parent_frame").text = "/bodyset/palm"
 
     _modified_osim(source, tmp_path, "supra_2", edit_body)
-    with pytest.raises(importer.DataFileError, match="supra_2.*unknown body '/bodyset/palm'"):
-        importer.build(tmp_path)
+    with pytest.raises(DataFileError, match="supra_2.*unknown body '/bodyset/palm'"):
+        build(tmp_path)
 
 
-def test_non_positive_wrap_radius_is_refused(importer, source, tmp_path):
+def test_non_positive_wrap_radius_is_refused(source, tmp_path):
     tree = ET.parse(source / "das4_v4.osim")
     cyl = [w for w in tree.getroot().iter("WrapCylinder") if w.get("name") == "sup_cyl"]
     assert len(cyl) == 1
     cyl[0].find("radius").text = "0"
     tree.write(tmp_path / "das4_v4.osim")
-    with pytest.raises(importer.DataFileError, match="wrap object 'sup_cyl' has a non-positive radius"):
-        importer.build(tmp_path)
+    with pytest.raises(DataFileError, match="wrap object 'sup_cyl' has a non-positive radius"):
+        build(tmp_path)
