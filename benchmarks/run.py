@@ -72,31 +72,17 @@ def bench_muscles(repeats: int = 3) -> dict:
     return out
 
 
-def bench_load_sharing(model, repeats: int = 5) -> dict:
-    """Both GH laws on the default abduction: median ms per frame, and where a frame's time goes.
-
-    The default solve uses every core (``Options.workers``: forked workers, one per group of
-    segments); the same solve in one process is timed beside it. The split is measured inside real
-    one-process solves: the functions of each block are wrapped with a timer for a second series of
-    runs (the timers add about 1 µs per call, so the totals are taken from the unwrapped runs).
-    "other" is the rest of the frame loop: checks, bookkeeping, results.
-    """
-    import functools
-
+def _per_frame_times(model, motion, repeats: int) -> dict:
+    """Median seconds per frame of both GH laws, with every core and in one process, alternated so that both
+    see the same spells of a noisy machine; and the mean iteration counts."""
     import numpy as np
-    from proxsuite import proxqp
 
-    import shoulder
     from shoulder import loadsharing as ls
-    from shoulder.loadsharing.parallel import worker_count
 
-    motion = shoulder.abduction(model=model)
-    n = motion.n_frames
-    serial = ls.Options(workers=1)
-    out = {"workers": worker_count(ls.Options(), len(ls.segments(n))), "segments": len(ls.segments(n))}
+    n, serial, out = motion.n_frames, ls.Options(workers=1), {}
     for gh in (ls.GH.IDEAL, ls.GH.CLEARANCE):
         samples = {"": [], "_1_worker": []}
-        for _ in range(repeats):  # alternated, so that both see the same spells of a noisy machine
+        for _ in range(repeats):
             for suffix, options in (("", None), ("_1_worker", serial)):
                 t0 = time.perf_counter()
                 res = ls.solve(model, motion, gh, options)
@@ -105,7 +91,18 @@ def bench_load_sharing(model, repeats: int = 5) -> dict:
             out[f"{gh.value}_per_frame{suffix}_s"] = _stats(values)
         out[f"{gh.value}_mean_hertz_iterations"] = float(np.mean(res.iterations))
         out[f"{gh.value}_mean_qp_iterations"] = float(np.mean(res.qp_iterations))
+    return out
 
+
+def _block_split(model, motion, repeats: int) -> dict:
+    """Where a frame's time goes, in one-process solves of both laws: each block's functions wrapped with a timer."""
+    import functools
+
+    from proxsuite import proxqp
+
+    from shoulder import loadsharing as ls
+
+    n, serial, out = motion.n_frames, ls.Options(workers=1), {}
     acc: dict[str, float] = {}
     nested: list[float] = []  # time of the timed calls inside each running timed call
 
@@ -187,6 +184,28 @@ def bench_load_sharing(model, repeats: int = 5) -> dict:
         proxqp.dense.QP = dense
         for owner, name, fn in originals:
             setattr(owner, name, fn)
+    return out
+
+
+def bench_load_sharing(model, repeats: int = 5) -> dict:
+    """Both GH laws on the default abduction: median ms per frame, and where a frame's time goes.
+
+    The default solve uses every core (``Options.workers``: forked workers, one per group of
+    segments); the same solve in one process is timed beside it. The split is measured inside real
+    one-process solves: the functions of each block are wrapped with a timer for a second series of
+    runs (the timers add about 1 µs per call, so the totals are taken from the unwrapped runs).
+    "other" is the rest of the frame loop: checks, bookkeeping, results.
+    """
+    import shoulder
+    from shoulder import loadsharing as ls
+    from shoulder.loadsharing.parallel import worker_count
+
+    motion = shoulder.abduction(model=model)
+    n = motion.n_frames
+    serial = ls.Options(workers=1)
+    out = {"workers": worker_count(ls.Options(), len(ls.segments(n))), "segments": len(ls.segments(n))}
+    out.update(_per_frame_times(model, motion, repeats))
+    out.update(_block_split(model, motion, repeats))
     import resource
 
     out["peak_rss_MB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

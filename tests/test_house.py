@@ -102,8 +102,12 @@ def test_the_cycle_finder_finds_a_circle():
 
 
 def test_no_file_over_700_lines_and_no_function_over_100():
+    """The package, the tools (the importer among them) and the benchmarks."""
     long_files, long_functions = [], []
-    for name, path in _sources().items():
+    root = PACKAGE.parent
+    files = {_module_name(p): p for p in PACKAGE.rglob("*.py")}
+    files.update({str(p.relative_to(root)): p for d in ("tools", "benchmarks") for p in (root / d).rglob("*.py")})
+    for name, path in files.items():
         text = path.read_text()
         if text.count("\n") > MAX_FILE_LINES:
             long_files.append(f"{name} ({text.count(chr(10))} lines)")
@@ -114,6 +118,15 @@ def test_no_file_over_700_lines_and_no_function_over_100():
                     long_functions.append(f"{name}.{node.name} ({length} lines)")
     assert not long_files, f"files over {MAX_FILE_LINES} lines: {long_files}"
     assert not long_functions, f"functions over {MAX_FUNCTION_LINES} lines: {long_functions}"
+
+
+def test_the_importer_never_imports_the_package():
+    """tools/das4 and tools/import_das4.py read the data set on their own (the calibration tool may use the package)."""
+    root = PACKAGE.parent / "tools"
+    for path in [root / "import_das4.py", *(root / "das4").rglob("*.py")]:
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+            assert not any(n == "shoulder" or n.startswith("shoulder.") for n in names), f"{path} imports {names}"
 
 
 def test_import_shoulder_is_lazy_and_load_model_needs_no_motion_layer():

@@ -47,24 +47,12 @@ from typing import Mapping
 import numpy as np
 import pinocchio as pin
 
-from shoulder.errors import (
-    ConstraintError,
-    MarkerMapError,
-    MotionError,
-    UndeterminedCoordinateWarning,
-)
+from shoulder.errors import ConstraintError, MarkerMapError, MotionError, UndeterminedCoordinateWarning
 from shoulder.kinematics.ik_motion import motion_from_solution
 from shoulder.kinematics.marker_map import MarkerMap
 from shoulder.kinematics.motion import ANGLE_NAMES, Motion, motion_from_angles
 from shoulder.kinematics.scapulothoracic import contact_setup
-from shoulder.kinematics.thorax_fit import (
-    detect_up,
-    fill_gaps,
-    fit_thorax,
-    gap_error,
-    missing_samples,
-    thorax_pose,
-)
+from shoulder.kinematics.thorax_fit import detect_up, fill_gaps, fit_thorax, gap_error, missing_samples, thorax_pose
 from shoulder.math.filters import DEFAULT_CUTOFF_HZ
 from shoulder.model.markers import MarkerTerms, model_markers
 from shoulder.model.model import Model

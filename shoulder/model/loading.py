@@ -85,14 +85,12 @@ def load_model(
 
     References
     ----------
-    Quental C, Folgado J, Ambrósio J, Monteiro J. A new shoulder model with a
-    biologically inspired glenohumeral joint. Med Eng Phys 38(9):969-977, 2016.
+    Quental C, Folgado J, Ambrósio J, Monteiro J. A new shoulder model with a biologically
+    inspired glenohumeral joint. Med Eng Phys 38(9):969-977, 2016.
     """
     if subject is not None:
         mass_kg, height_m = read_subject_file(subject)
-    for name, value, lo, hi in (("mass_kg", mass_kg, 20.0, 250.0), ("height_m", height_m, 1.0, 2.5)):
-        if not np.isfinite(value) or not lo <= value <= hi:
-            raise ValueError(f"{name}={value!r} is outside the range this model can be scaled to ({lo} to {hi})")
+    _check_subject(mass_kg, height_m)
     urdf_file = Path(urdf) if urdf is not None else _resources.urdf_path()
     data_file = Path(data) if data is not None else _resources.model_data_path()
     raw = _read_model_data(data_file)
@@ -114,13 +112,7 @@ def load_model(
 
     muscle_file = _muscle_file(muscles)
     calibration_file = calibration_path(muscle_file) if muscle_file is not None and calibrate else None
-    files = (urdf_file, data_file, *(f for f in (muscle_file, calibration_file) if f is not None))
-    digest = hashlib.sha256()
-    for path in files:
-        if not path.is_file():
-            continue  # (its reader names it)
-        digest.update(path.read_bytes())
-    digest.update(f"mass_kg={subject.mass_kg!r};height_m={subject.height_m!r}".encode())
+    digest = _digest((urdf_file, data_file, muscle_file, calibration_file), subject)
 
     model = Model(
         pin_model=pin_model,
@@ -136,7 +128,7 @@ def load_model(
         isb_frames=MappingProxyType(isb),
         urdf_path=urdf_file,
         data_path=data_file,
-        data_hash=digest.hexdigest(),
+        data_hash=digest,
         source=MappingProxyType({k: str(v) for k, v in raw.get("source", {}).items()}),
         p_radius_hand=frozen(hand),
     )
@@ -173,6 +165,22 @@ def _points(raw: dict, data_file: Path, s_len: float) -> dict:
     frames.update({f"{n}_contact": p for n, p in contacts.items()})
     frames.update({f"conoid_{b}": p for b, p in conoid.items()})
     return {"landmarks": landmarks, "thorax": thorax, "contacts": contacts, "conoid": conoid, "frames": frames}
+
+
+def _check_subject(mass_kg, height_m) -> None:
+    for name, value, lo, hi in (("mass_kg", mass_kg, 20.0, 250.0), ("height_m", height_m, 1.0, 2.5)):
+        if not np.isfinite(value) or not lo <= value <= hi:
+            raise ValueError(f"{name}={value!r} is outside the range this model can be scaled to ({lo} to {hi})")
+
+
+def _digest(files, subject: Subject) -> str:
+    """sha256 of the model's files (those given) and the subject: the key of a study's results."""
+    digest = hashlib.sha256()
+    for path in files:
+        if path is not None and path.is_file():  # (a missing one: its reader names it)
+            digest.update(path.read_bytes())
+    digest.update(f"mass_kg={subject.mass_kg!r};height_m={subject.height_m!r}".encode())
+    return digest.hexdigest()
 
 
 def _muscle_file(muscles) -> Path | None:
