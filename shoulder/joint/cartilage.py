@@ -16,11 +16,11 @@ Layer laws (:class:`LayerLaw`):
 
 * ``LINEAR`` (default): p = M ε with the confined-compression modulus of a thin bonded layer,
   M = E (1 − ν) / ((1 + ν)(1 − 2ν)) (the elastic foundation of An et al. 1990, Blankevoort
-  et al. 1991); E = 10 MPa and ν = 0.4 (paper 001, section 2.3.2) give M = 21.4 MPa.
-* ``NEO_HOOKEAN``: the incompressible neo-Hookean uniaxial law of paper 001, eq. 2.2,
+  et al. 1991); E = 10 MPa and ν = 0.4 (Forcades Pujol 2014, section 2.3.2) give M = 21.4 MPa.
+* ``NEO_HOOKEAN``: the incompressible neo-Hookean uniaxial law of Forcades Pujol (2014), eq. 2.2,
   P_zz = 2 C10 (λ − 1/λ²), C10 = 1.79 MPa (= E / (4 (1 + ν)), eq. 2.3), with λ = 1 − ε and
   p = −P_zz.
-* ``EXPONENTIAL``: the exponential hyperelastic law of paper 001, eq. 2.5 (Fuentes and
+* ``EXPONENTIAL``: the exponential hyperelastic law of Forcades Pujol (2014), eq. 2.5 (Fuentes and
   Terrier 2005), P_zz = 2 [(λ − 1/λ²) α β e^{β (2/λ + λ² − 3)} − (λ − 1/λ³) α β / 2],
   α = 1.1485 MPa, β = 1.7333, as printed in the thesis.
 
@@ -32,7 +32,7 @@ docs/stability_and_pressure.md.
 :func:`contact_pressure` either takes the head's displacement as given or solves for the
 head position that makes the integrated pressure equal a given contact force (Newton on the
 3 coordinates of H, with the exact Jacobian). The centroid is G = Σ p_i A_i x_i / Σ p_i A_i,
-paper 002's Σ P_i x_i / Σ P_i with area weights (the two agree on a uniform mesh).
+the Σ P_i x_i / Σ P_i of Büchler et al. (2002) with area weights (the two agree on a uniform mesh).
 
 Computation. :func:`contact_pressure` runs compiled (``shoulder/kernels/csrc/pressure.c``, through
 :mod:`shoulder.kernels.native`): one call per force does the whole match, the bracket, the 1-D and the 3-D
@@ -52,10 +52,10 @@ model of the knee. J Biomech 24(11):1019-1031, 1991.
 Bei Y, Fregly BJ. Multibody dynamic simulation of knee contact mechanics. Med Eng Phys
 26(9):777-789, 2004.
 Forcades Pujol F et al. Musculoskeletal model of the glenohumeral joint: modeling the contact
-pressure in the glenohumeral joint. Degree thesis, UPC / EPFL, 2014 (paper 001): cartilage
+pressure in the glenohumeral joint. Degree thesis, UPC / EPFL, 2014 : cartilage
 1.2 mm humeral and 2.0 mm glenoid (section 3.1.5), eqs. 2.2-2.5.
 Büchler P et al. A finite element model of the shoulder: application to the comparison of
-normal and osteoarthritic joints. Clin Biomech 17:630-639, 2002 (paper 002): the centroid.
+normal and osteoarthritic joints. Clin Biomech 17:630-639, 2002: the centroid.
 """
 
 from __future__ import annotations
@@ -102,19 +102,19 @@ _MAX_ITERATIONS = 60  # and its Newton iterations
 
 @dataclass(frozen=True)
 class CartilageLayers:
-    """The two cartilage layers and their law (SI units). Defaults: paper 001.
+    """The two cartilage layers and their law (SI units). Defaults: Forcades Pujol (2014).
 
     Parameters
     ----------
     humeral_thickness_m, glenoid_thickness_m : float
-        1.2 mm and 2.0 mm (paper 001, section 3.1.5; its table 2.1 quotes 1.07-1.4 mm and 1.7-2.2 mm).
+        1.2 mm and 2.0 mm (Forcades Pujol 2014, section 3.1.5; its table 2.1 quotes 1.07-1.4 mm and 1.7-2.2 mm).
     youngs_modulus_Pa, poisson_ratio : float
-        E = 10 MPa, ν = 0.4 (paper 001, section 2.3.2, from which C10 = 1.79 MPa): the linear law.
+        E = 10 MPa, ν = 0.4 (Forcades Pujol 2014, section 2.3.2, from which C10 = 1.79 MPa): the linear law.
     law : LayerLaw
     c10_Pa : float
-        Neo-Hookean C10 = 1.79 MPa (paper 001, eq. 2.2-2.3).
+        Neo-Hookean C10 = 1.79 MPa (Forcades Pujol 2014, eq. 2.2-2.3).
     alpha_Pa, beta : float
-        Exponential law, α = 1.1485 MPa, β = 1.7333 (paper 001, eq. 2.5).
+        Exponential law, α = 1.1485 MPa, β = 1.7333 (Forcades Pujol 2014, eq. 2.5).
     """
 
     humeral_thickness_m: float = 1.2e-3

@@ -80,7 +80,7 @@ __all__ = [
 ]
 
 GLENOID_CARTILAGE_THICKNESS_M = 0.002
-"""Glenoid cartilage thickness of the FE model of Forcades Pujol (2014, paper 001, section 3.1.5), m."""
+"""Glenoid cartilage thickness of the FE model of Forcades Pujol (2014, section 3.1.5), m."""
 
 
 @dataclass(frozen=True)
@@ -189,7 +189,7 @@ class GlenoidFit:
         Parameters
         ----------
         contact : HertzContact, optional
-            The GH law; :class:`~shoulder.joint.hertz.HertzContact` () (paper 000's) by default.
+            The GH law; :class:`~shoulder.joint.hertz.HertzContact` () (the values of Quental et al. 2016) by default.
         """
         contact = HertzContact() if contact is None else contact
         return GlenoidCap.for_contact(

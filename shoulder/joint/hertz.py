@@ -29,7 +29,7 @@ import numpy as np
 
 @dataclass(frozen=True)
 class HertzContact:
-    """Parameters of the GH clearance law (SI units inside; the defaults are paper 000's)."""
+    """Parameters of the GH clearance law (SI units inside; the defaults are those of Quental et al. 2016)."""
 
     head_radius_m: float = 0.025
     clearance_m: float = 0.0017

@@ -54,7 +54,7 @@ class HillParameters:
         L_s, metres, ≥ 0.
     pennation_rad : array_like, shape (nb,)
         α0, pennation angle at optimal fibre length, radians, in [0, π/2).
-        Zero reproduces paper 000's eq. 3, which has no pennation term.
+        Zero reproduces eq. 3 of Quental et al. (2016), which has no pennation term.
     max_contraction_velocity_L0_per_s : float or array_like, shape (nb,)
         v_max, optimal fibre lengths per second, > 0;
         default :data:`DEFAULT_MAX_CONTRACTION_VELOCITY_L0_PER_S`.

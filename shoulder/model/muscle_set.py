@@ -22,7 +22,7 @@ from shoulder.errors import DataFileError
 from shoulder.model.hill_parameters import HillParameters
 
 MUSCLE_SETS = ("quental", "delft")
-"""The bundled muscle sets: ``quental`` (21 muscles, 69 bundles, paper 000) and ``delft`` (all DAS4 shoulder and elbow elements)."""
+"""The bundled muscle sets: ``quental`` (21 muscles, 69 bundles, as in Quental et al. 2016) and ``delft`` (all DAS4 shoulder and elbow elements)."""
 
 _OBSTACLE_TYPES = ("sphere", "cylinder", "ellipsoid")
 
