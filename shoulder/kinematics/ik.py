@@ -54,7 +54,7 @@ from shoulder.kinematics.motion import ANGLE_NAMES, Motion, motion_from_angles
 from shoulder.kinematics.scapulothoracic import contact_setup
 from shoulder.kinematics.thorax_fit import detect_up, fill_gaps, fit_thorax, gap_error, missing_samples, thorax_pose
 from shoulder.math.filters import DEFAULT_CUTOFF_HZ
-from shoulder.model.markers import MarkerTerms, model_markers
+from shoulder.model.markers import MarkerTerms, marker_positions, model_markers
 from shoulder.model.model import Model
 
 __all__ = ["HOLDABLE", "IKResult", "fit_thorax", "solve_ik"]
@@ -608,7 +608,8 @@ def solve_ik(
     q, iterations, constraint = _solve_frames(solver, held, q0, ys, miss, method)
     filled_all = np.zeros_like(missing)
     filled_all[:, others], filled_all[:, thorax_idx] = filled, thorax_filled
-    residuals = np.linalg.norm(_model_positions(model, names, q) - y_th, axis=2)
+    positions = marker_positions(model, q, names)
+    residuals = np.linalg.norm(np.stack([positions[n] for n in names], axis=1) - y_th, axis=2)
     residuals[missing] = np.nan
     up_detected = detect_up(R)
     up = marker_map.up or up_detected
@@ -676,15 +677,3 @@ def _rhythm_axial(elevation: float) -> float:
 
     coef = rhythm_polynomials(1)["clavicle_z"].coef
     return float(coef[0] + coef[1] * elevation)
-
-
-def _model_positions(model, names, q) -> np.ndarray:
-    """(n, k, 3) model marker positions along q."""
-    terms = MarkerTerms(model, names)
-    pm = model.pin_model
-    pd = pm.createData()
-    out = np.empty((len(q), len(names), 3))
-    for k, qk in enumerate(q):
-        pin.forwardKinematics(pm, pd, qk)
-        out[k] = terms.positions(pd)
-    return out
