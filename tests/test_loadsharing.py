@@ -405,9 +405,16 @@ def test_results_do_not_depend_on_the_number_of_workers(model, motion, law, shor
         np.testing.assert_array_equal(many.iterations, one.iterations)
         np.testing.assert_array_equal(many.qp_iterations, one.qp_iterations)
         assert many.status == one.status
+        tol = 1e-12 if law is GH.IDEAL else 1e-11
         for name in _COMPARED:
-            tol = 1e-12 if law is GH.IDEAL else 1e-11
+            if name == "residual_Nm":
+                continue
             np.testing.assert_allclose(getattr(many, name), getattr(one, name), rtol=tol, atol=tol, err_msg=f"{name}, {workers} workers")
+        # The residual is what is left of generalised forces of up to |f_GH| (hundreds of N, on the GH rows) at the
+        # last iterate: the activations' tolerance times that scale is the rounding it may carry (1.5e-11 N·m seen
+        # at 6.4e-7 N·m, 2.3e-5 relative), so it is compared at that scale, not relative to its own small value.
+        scale = float(np.abs(one.gh_force_body_N).max())
+        np.testing.assert_allclose(many.residual_Nm, one.residual_Nm, rtol=0, atol=tol * scale, err_msg=f"residual, {workers} workers")
     assert not multiprocessing.active_children()
 
 
