@@ -303,3 +303,38 @@ def test_calibrate_to_a_motion_of_ones_own(model):
     np.testing.assert_allclose(0.5 * (lo + hi)[moved], 1.0, atol=1e-12)
     assert own.calibration.reference == motion.source and model.calibration.reference != motion.source
     np.testing.assert_array_equal(own.muscle_set.das4_hill.tendon_slack_length_m, model.muscle_set.das4_hill.tendon_slack_length_m)
+
+
+# Bundles whose elbow moment arm changes sign over 0-140° of flexion on the DAS4 paths (docs/muscles.md,
+# "Elbow moment arms"): defects of the paths at the ends of the range, not of anatomy, listed so that a new one
+# (or a mended one) is seen. Biceps long head: an extensor below 5° (-7.3 mm); pronator teres below 25°;
+# anconeus a flexor beyond 135°.
+ELBOW_SIGN_FLIPS = {"bic_l_1", "pron_teres_1", "anconeus_1", "anconeus_2"}
+
+
+def test_elbow_muscles_act_as_anatomy_says_over_the_flexion_range(model):
+    """Over 0-140° of elbow flexion (arm at 20° of abduction): the flexors (biceps, brachialis, brachioradialis)
+    have positive flexion moment arms, the triceps negative, at every angle; the sign changes are exactly the
+    listed path defects. Moment arm = −∂L/∂(flexion), from the length Jacobian."""
+    from shoulder.kinematics import ANGLE_NAMES, girdle_rhythm, motion_from_angles
+
+    flexion = np.deg2rad(np.arange(0.0, 141.0, 5.0))
+    angles = np.zeros((len(flexion), len(ANGLE_NAMES)))
+    elevation = np.full(len(flexion), np.deg2rad(20.0))
+    angles[:, :6] = girdle_rhythm(elevation)[0]
+    angles[:, ANGLE_NAMES.index("humerus_x")] = -elevation
+    angles[:, ANGLE_NAMES.index("elbow_flexion")] = flexion
+    angles[:, ANGLE_NAMES.index("forearm_pronation")] = np.deg2rad(90.0)
+    zeros = np.zeros_like(angles)
+    motion = motion_from_angles(model, np.arange(len(flexion), dtype=float), angles, zeros, zeros)
+    data, hu = model.create_data(), model.joints["hu"].idx_v
+    arms = np.array([-shoulder.length_jacobian(model, data, q)[:, hu] for q in motion.q])
+    flips = {b for i, b in enumerate(model.bundles) if np.any(arms[:, i] > 1e-4) and np.any(arms[:, i] < -1e-4)}
+    assert flips == ELBOW_SIGN_FLIPS
+    for i, (b, muscle) in enumerate(zip(model.bundles, model.bundle_muscle)):
+        if b in ELBOW_SIGN_FLIPS:
+            continue
+        if muscle in ("biceps", "brachialis", "brachioradialis"):
+            assert arms[:, i].min() > 0.0, b
+        if muscle == "triceps":
+            assert arms[:, i].max() < 0.0, b
