@@ -101,6 +101,7 @@ def _parser() -> _Parser:
     def common(sp, *, gh_default="both"):
         sp.add_argument("--gh", choices=_GH_CHOICES, default=gh_default, help=f"GH joint law (default {gh_default})")
         sp.add_argument("--hand-mass-kg", type=_non_negative, default=0.0, metavar="M", help="mass held in the hand, kg (default 0)")
+        sp.add_argument("--reserves", action="store_true", help="reserve actuators on every coordinate, heavily penalised: a frame the muscles cannot hold is solved, and what they lacked is the solver/reserves table")
         sp.add_argument("--muscles", choices=("quental", "delft"), default="quental", help="muscle set (default quental: 21 muscles, 69 bundles)")
         sp.add_argument("--out", type=Path, metavar="DIR", help="write a results folder (README.txt, tables by GH law and kind, plots, viewer.html, metadata.json)")
         sp.add_argument("--format", choices=_TABLE_FORMATS, default="csv", help="format of the tables: csv (default), parquet (needs pyarrow) or sto (OpenSim storage)")
@@ -197,7 +198,7 @@ def _solve_all(model, motion, args):
 
     from shoulder.loadsharing import Options, solve
 
-    options = Options(hand_mass_kg=args.hand_mass_kg, progress=_progress(args), workers=args.workers)
+    options = Options(hand_mass_kg=args.hand_mass_kg, reserves=args.reserves, progress=_progress(args), workers=args.workers)
     start = time.perf_counter()
     results = {law.value: solve(model, motion, law, options) for law in _laws(args.gh)}
     return results, time.perf_counter() - start

@@ -572,3 +572,41 @@ def test_batch_method_at_a_hinge_bound(model):
     markers = trial(model, type(motion)(**{**motion.__dict__, "q": q}), names)
     res = solve_ik(model, markers, mapping(model, names), cutoff_hz=None, hold={"clavicle_axial_rotation": "rhythm"}, method="batch")
     np.testing.assert_allclose(res.q[:, j.idx_q], j.range_rad[0, 0], atol=1e-12)
+
+
+def test_command_line_solves_a_recorded_155_degree_abduction(tmp_path, model, capsys):
+    """The issue's case from file to results folder: a thorax-relative trial (IJ at the origin in every frame), in
+    mm, 9 markers with the thorax midpoints and no forearm marker, 1 mm of noise, to 155° of frontal-plane
+    abduction; `shoulder solve --gh clearance --out` solves every frame.
+
+    The elbow, which no marker determines, is held at 10° of flexion. Held fully extended, the forearm's rotation
+    (ru) has next to no muscle in one direction near the top (the noise-free motion needs 1e-4 N·m of reserve
+    there; the pronator teres' path is defective near full extension, docs/muscles.md), and the noisy trial then
+    has a frame the muscles cannot hold: the error names that frame and ru_angle (checked)."""
+    from shoulder.cli import main
+
+    motion = elevation_motion(model, 155.0, start_deg=10.0, plane_deg=0.0, axial_deg=0.0, duration_s=3.0, rate_hz=20.0)
+    A = np.asarray(model.isb_frames["thorax"].rotation)
+    labels = ["IJ", "CentIJC7", "CentPXT8", "AC", "AA", "TS", "AI", "EL", "EM"]
+    markers = trial(model, motion, NINE, noise_m=1e-3, R=A.T, o=-A.T @ model.landmarks["IJ"].position, labels=labels)
+    markers.positions_m["IJ"][:] = 0.0  # a thorax-relative file: IJ is the origin, exactly, in every frame
+    io.write_markers(tmp_path / "trial.trc", markers.positions_m, markers.t)
+    assert "\tmm\t" in (tmp_path / "trial.trc").read_text()
+    (tmp_path / "map.toml").write_text("[markers]\n" + "".join(f'{lab} = "{n}"\n' for lab, n in zip(labels, NINE)))
+    args = ["solve", str(tmp_path / "trial.trc"), "--markers", str(tmp_path / "map.toml"), "--hold", "forearm_pronation=90",
+            "--gh", "clearance", "--no-progress", "--workers", "1"]  # fmt: skip
+    assert main([*args, "--hold", "elbow_flexion=0", "--out", str(tmp_path / "extended")]) == 1
+    err = capsys.readouterr().err
+    assert "no activations in [0, 1] balance the motion" in err and "ru_angle" in err and "frame " in err
+    out = tmp_path / "out"
+    code = main([*args, "--hold", "elbow_flexion=10", "--out", str(out)])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    import pandas as pd
+
+    residuals = pd.read_csv(out / "ik_residuals_mm.csv", index_col="time_s")
+    assert len(residuals) == len(motion.t) and 0.5 < np.sqrt(np.nanmean(residuals.to_numpy() ** 2)) < 2.5
+    elevation = pd.read_csv(out / "clearance" / "kinematics" / "humerothoracic_deg.csv", index_col="time_s")["elevation"]
+    assert len(elevation) == len(motion.t) and elevation.max() > 153.0  # no frame dropped, the top reached
+    force = pd.read_csv(out / "clearance" / "joint" / "gh_force_N.csv", index_col="time_s")["magnitude"]
+    assert np.all(np.isfinite(force)) and 300.0 < force.max() < 2000.0

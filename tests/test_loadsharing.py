@@ -560,3 +560,16 @@ def test_contact_stiffness_is_the_derivative_of_the_force(rng):
         np.testing.assert_allclose(K_c, fd, rtol=1e-6, atol=1e-3 * np.abs(K_c).max() * 1e-3)
     f, K_c = law.force(np.array([law.clearance_m * 0.5, 0.0, 0.0]))
     assert not f.any() and not K_c.any()  # no contact inside the clearance
+
+
+def test_reserves_never_stand_in_for_the_gh_contact(model, motion):
+    """Reserves stand in for missing muscle: with the clearance law none acts on the head's translation rows, so
+    the Hertz contact carries the whole GH force (the head stays in contact), and the reserves are reported."""
+    res = solve(model, motion, GH.CLEARANCE, Options(reserves=True))
+    gh = model.joints["gh"]
+    assert np.all(res.reserves[:, gh.idx_v : gh.idx_v + 3] == 0.0)
+    law = res.options.contact
+    d = np.linalg.norm(res.translation_body_m, axis=1)
+    np.testing.assert_allclose(d, law.clearance_m + (np.linalg.norm(res.gh_force_body_N, axis=1) / law.stiffness) ** (1 / law.exponent), atol=1e-15)
+    assert np.abs(res.reserves).max() < 1e-3  # a feasible motion needs next to none
+    assert list(res.tables()["reserves"].columns) == list(model.v_names)

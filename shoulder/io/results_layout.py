@@ -93,6 +93,7 @@ FILES: tuple[FileDoc, ...] = (
     FileDoc("joint", "reaction_ru", "force and moment of the ulna on the radius (RU)", "N, N·m", ISB_PROXIMAL),
     FileDoc("solver", "solver", "per frame: Hertz iterations, QP iterations, the last QP's status, equilibrium residual", "N·m"),
     FileDoc("solver", "residual_Nm", "largest equilibrium residual per frame (N on the GH translation rows)", "N·m"),
+    FileDoc("solver", "reserves", "with --reserves: the reserve actuators' generalised force per coordinate, what the muscles could not supply", "N·m (N on translations)"),
 )
 """Every file a results folder may hold, in the README's order."""
 

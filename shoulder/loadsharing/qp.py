@@ -84,6 +84,10 @@ class StaticOptimisation:
         if options.reserves:
             # Scaled so that each variable has unit cost: reserve = ρ / sqrt(weight) (keeps H well conditioned).
             self._A[:, lay.reserves] = np.eye(nv) / np.sqrt(options.reserve_weight)
+            if gh_rows is not None:
+                # No reserve on the head's translation: reserves stand in for missing muscle, and on those rows
+                # they would replace the joint's own force (the Hertz contact let go of, the head floating free).
+                self._A[gh_rows, lay.reserves] = 0.0
         self._gh_full = False  # whether the GH variables' column was last set on every row
         self._h_key = None  # (GH cost, EMG pattern) that self._h was built for
         self._g_zero = True

@@ -150,4 +150,6 @@ class Results:
             "solver": self.solver,
         }
         out.update({f"reaction_{j}": self.joint_reaction_N(j) for j in REACTION_JOINTS})
+        if self.options.reserves:
+            out["reserves"] = self._frame(self.reserves, self.model.v_names)
         return out
