@@ -34,7 +34,7 @@ def folder(laws, tmp_path_factory):
 
 
 def _law_files(kind):
-    return {d.stem for d in FILES if d.kind == kind}
+    return {d.stem for d in FILES if d.kind == kind and not d.when}
 
 
 def test_layout(folder):
@@ -52,7 +52,7 @@ def test_layout(folder):
 
 def test_every_table_of_a_law_is_described(laws):
     tables = output.law_tables(laws["clearance"])
-    assert set(tables) == {d.stem for d in FILES if d.kind}
+    assert set(tables) == {d.stem for d in FILES if d.kind and not d.when}
     assert all(law_kind(stem) in KINDS for stem in tables)
 
 

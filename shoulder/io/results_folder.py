@@ -38,7 +38,7 @@ from shoulder import __version__
 from shoulder.analysis.stability import stability_for_results
 from shoulder.errors import ShoulderError
 from shoulder.io.motion_files import write_sto
-from shoulder.io.plots import write_plots
+from shoulder.io import plots as _plots
 from shoulder.io.report import run_lines
 from shoulder.io.results_layout import FORMATS, law_kind, readme
 from shoulder.kinematics.angles import humerothoracic_angles_deg
@@ -223,7 +223,7 @@ def write_results(
             _write_table(tmp / stem, table, table_format, stem)
         if plots:
             try:
-                write_plots(named, tmp)
+                _plots.write_plots(named, tmp)
             except ImportError:
                 skipped.append("plots (pip install matplotlib)")
         if extra_files is not None:

@@ -48,6 +48,7 @@ class FileDoc:
     what: str
     units: str = ""
     frame: str = ""
+    when: str = ""  # a file only some folders hold ("reserves": a solve with reserve actuators)
 
 
 FILES: tuple[FileDoc, ...] = (
@@ -93,7 +94,7 @@ FILES: tuple[FileDoc, ...] = (
     FileDoc("joint", "reaction_ru", "force and moment of the ulna on the radius (RU)", "N, N·m", ISB_PROXIMAL),
     FileDoc("solver", "solver", "per frame: Hertz iterations, QP iterations, the last QP's status, equilibrium residual", "N·m"),
     FileDoc("solver", "residual_Nm", "largest equilibrium residual per frame (N on the GH translation rows)", "N·m"),
-    FileDoc("solver", "reserves", "with --reserves: the reserve actuators' generalised force per coordinate, what the muscles could not supply", "N·m (N on translations)"),
+    FileDoc("solver", "reserves", "with --reserves: the reserve actuators' generalised force per coordinate, what the muscles could not supply", "N·m (N on translations)", when="reserves"),
 )
 """Every file a results folder may hold, in the README's order."""
 
