@@ -38,7 +38,7 @@ from shoulder import __version__
 from shoulder.analysis.stability import stability_for_results
 from shoulder.errors import ShoulderError
 from shoulder.io.motion_files import write_sto
-from shoulder.io import plots as _plots
+import shoulder.io.plots as _plots
 from shoulder.io.report import run_lines
 from shoulder.io.results_layout import FORMATS, law_kind, readme
 from shoulder.kinematics.angles import humerothoracic_angles_deg
