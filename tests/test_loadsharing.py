@@ -10,6 +10,7 @@ import scipy.sparse
 import shoulder
 from shoulder.errors import InfeasibleFrame
 from shoulder.joint import HertzContact
+from shoulder.math.rotations import quaternion_to_matrix
 from shoulder.loadsharing import (
     GH,
     FrameTerms,
@@ -87,7 +88,7 @@ def test_clearance_balances_every_frame(clearance):
 
 
 def test_clearance_state_satisfies_hertz_exactly(clearance):
-    law = clearance.options.contact
+    law = clearance.options.law
     d, f = clearance.translation_body_m, clearance.gh_force_body_N
     dist, mag = np.linalg.norm(d, axis=1), np.linalg.norm(f, axis=1)
     np.testing.assert_allclose(dist, law.clearance_m + (mag / law.stiffness) ** (1.0 / law.exponent), rtol=0, atol=1e-15)
@@ -97,7 +98,7 @@ def test_clearance_state_satisfies_hertz_exactly(clearance):
 
 def test_contact_table_reports_the_penetration(clearance):
     c = clearance.contact
-    law = clearance.options.contact
+    law = clearance.options.law
     np.testing.assert_allclose(c["force_N"], law.stiffness * (1e-3 * c["penetration_mm"]) ** law.exponent, rtol=1e-9)
     assert np.all(c["penetration_mm"] > 0) and np.all(clearance.solver["status"] == "PROXQP_SOLVED")
 
@@ -171,8 +172,8 @@ def test_proxsuite_and_clarabel_agree(model, motion):
 def test_stiff_tight_joint_tends_to_the_ideal_one(model, motion, ideal):
     """As K grows and c shrinks, the clearance solution tends to the ideal one: forces within 1 %."""
     sub = shoulder.abduction(duration_s=3.0, rate_hz=2.0, model=model)
-    ref = solve(model, sub, GH.IDEAL)
     stiff = Options(contact=HertzContact(clearance_m=1e-5, stiffness=500.0 * 1000.0**1.5 * 1e3))
+    ref = solve(model, sub, GH.IDEAL, stiff)  # the same rim, on the stiff law's sphere
     res = solve(model, sub, GH.CLEARANCE, stiff)
     gi, gc = ref.gh_force_N["magnitude"].to_numpy(), res.gh_force_N["magnitude"].to_numpy()
     np.testing.assert_allclose(gc, gi, rtol=0.01)
@@ -335,7 +336,7 @@ def test_every_hertz_start_converges_to_the_same_state(model, motion, clearance)
     from shoulder.loadsharing import HertzStart
 
     assert clearance.options.hertz_start is HertzStart.EXTRAPOLATED
-    law = clearance.options.contact
+    law = clearance.options.law
     for start in (HertzStart.IDEAL, HertzStart.PREVIOUS):
         res = solve(model, motion, GH.CLEARANCE, Options(hertz_start=start))
         assert res.residual.max() <= 1e-6 and res.rnea_residual.max() <= 1e-6
@@ -384,15 +385,23 @@ def test_results_do_not_depend_on_the_number_of_workers(model, motion, law, shor
     activations and 3e-9 N in the forces: these tolerances catch it.)"""
     import multiprocessing
 
-    one = solve(model, motion, law, Options(workers=1))
-    for workers in (2, 3):
-        many = solve(model, motion, law, Options(workers=workers))
-        np.testing.assert_array_equal(many.iterations, one.iterations)
-        np.testing.assert_array_equal(many.qp_iterations, one.qp_iterations)
-        assert many.status == one.status
-        for name in _COMPARED:
-            tol = 1e-12 if law is GH.IDEAL else 1e-11
-            np.testing.assert_allclose(getattr(many, name), getattr(one, name), rtol=tol, atol=tol, err_msg=f"{name}, {workers} workers")
+    for stability in (False, True):
+        one = solve(model, motion, law, Options(workers=1, stability=stability))
+        for workers in (2, 3):
+            many = solve(model, motion, law, Options(workers=workers, stability=stability))
+            np.testing.assert_array_equal(many.iterations, one.iterations)
+            if not stability:
+                # (With the rim's inequality rows, ProxSuite's own iteration counts vary by a few with that
+                # rounding: measured 38 against 39 and 68 against 74 at the two frames where the rim starts to bind.)
+                np.testing.assert_array_equal(many.qp_iterations, one.qp_iterations)
+            assert many.status == one.status
+            for name in _COMPARED:
+                tol = 1e-12 if law is GH.IDEAL else 1e-11
+                if stability and law is GH.CLEARANCE:
+                    # The different ProxSuite paths end within its tolerance on the rim rows (eps_abs 1e-10):
+                    # measured 4.9e-11 N in one bundle's force at the frame where the rim starts to bind.
+                    tol = 1e-9
+                np.testing.assert_allclose(getattr(many, name), getattr(one, name), rtol=tol, atol=tol, err_msg=f"{name}, {workers} workers")
     assert not multiprocessing.active_children()
 
 
@@ -427,7 +436,9 @@ def test_a_workers_failure_names_its_frame(model, motion, short_segments):
     messages = []
     for workers in (1, 2):
         with pytest.raises(InfeasibleFrame) as err:
-            solve(model, bad, GH.IDEAL, Options(workers=workers))
+            # (The unbounded socket: with the rim rows a forked worker's ProxSuite solve of this frame, 1e4
+            # times the accelerations, ran for over 100 s in a measured run; an open defect, docs/loadsharing.md.)
+            solve(model, bad, GH.IDEAL, Options(workers=workers, stability=False))
         messages.append(str(err.value))
     assert messages[0].startswith(f"frame 27 (t = {motion.t[27]:.4g} s), ideal:")
     assert messages[1] == messages[0]
@@ -518,9 +529,10 @@ def test_emg_targets_reach_the_qp_every_frame(model, motion):
         emg[:, [i for i, m in enumerate(model.bundle_muscle) if m == muscle]] = values[:, None]
     data = model.create_data()
     for k in (0, 4, 13, 30):
-        qp = model_solver(model, opt)
+        qp = model_solver(model, opt, cone=True)  # with the rim rows, on the GH force in scapula body axes
         terms = frame_terms(model, data, motion.q[k], motion.v[k], motion.a[k])
-        x, _, _ = qp.solve(terms, gh_block=np.eye(3), gh_bias=np.zeros(3), gh_cost=1e-10, emg_target=emg[k])
+        R_gh = quaternion_to_matrix(motion.q[k : k + 1, model.joints["gh"].idx_q + 3 : model.joints["gh"].idx_q + 7])[0]
+        x, _, _ = qp.solve(terms, gh_block=R_gh.T, gh_bias=np.zeros(3), gh_cost=1e-10, emg_target=emg[k])
         np.testing.assert_allclose(res.activations[k], x[qp.lay.a], atol=1e-6)
 
 

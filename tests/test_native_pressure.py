@@ -50,7 +50,7 @@ def clearance_solve(model):
     """The GH reactions of a clearance abduction (10 Hz) in the scapula's ISB frame, and the geometry of pressure_for_results."""
     motion = shoulder.abduction(model=model, duration_s=3.0, rate_hz=10.0)
     results = ls.solve(model, motion, ls.GH.CLEARANCE)
-    contact = results.options.contact
+    contact = results.options.law
     c = NATIVE.cap
     cap = GlenoidCap.for_contact(contact, height_m=c.height_m, width_m=c.width_m, version_rad=c.version_rad, inclination_rad=c.inclination_rad)
     geometry = JointGeometry(name="native rim on the results' sphere", contact=contact, cap=cap)

@@ -169,7 +169,7 @@ def test_ellipsoid_arc_lies_on_the_surface_and_unwrapped_rows_collapse():
 
 
 def test_glenoid_arrow_and_inset(model, clearance, scene):
-    contact = clearance.options.contact
+    contact = clearance.options.law
     assert scene.glenoid_radius_m == pytest.approx(contact.head_radius_m + contact.clearance_m)
     # the head centre is the glenoid centre plus the solved translation (scapula axes)
     data = model.create_data()
@@ -227,7 +227,7 @@ def test_closeup_is_the_glenoid_face_on(model, clearance, ideal, scene):
     f_isb = clearance.gh_force_body_N @ A_s
     # the trace: the head centre's translation (scapula ISB, mm) along the cap's anterior and superior axes
     np.testing.assert_allclose(c.trace_mm, clearance.translation_mm.to_numpy() @ G[:, :2], atol=1e-12)
-    assert c.clearance_mm == pytest.approx(1e3 * clearance.options.contact.clearance_m) and c.magnification == 10.0
+    assert c.clearance_mm == pytest.approx(1e3 * clearance.options.law.clearance_m) and c.magnification == 10.0
     # the contact point: the reaction's line through O meets the sphere at −R f/|f|; the rest of it is the compression
     u = -f_isb / np.linalg.norm(f_isb, axis=1, keepdims=True)
     np.testing.assert_allclose(c.contact_mm, 1e3 * cap.sphere_radius_m * u @ G[:, :2], atol=1e-12)
@@ -333,8 +333,8 @@ def test_pressure_frames_follow_the_results(model, clearance, pressure_scene):
     k = int(np.flatnonzero(P.has_field)[0])
     cap = P.cap
     A_s = np.asarray(model.isb_frames["scapula"].rotation)
-    fine = contact_pressure(cap_mesh(cap), head_radius_m=clearance.options.contact.head_radius_m, force_N=A_s.T @ clearance.gh_force_body_N[k])
-    tiles = contact_pressure(cap_mesh(cap, rings=8, sectors=24), head_radius_m=clearance.options.contact.head_radius_m, displacement_m=fine.displacement_m)
+    fine = contact_pressure(cap_mesh(cap), head_radius_m=clearance.options.law.head_radius_m, force_N=A_s.T @ clearance.gh_force_body_N[k])
+    tiles = contact_pressure(cap_mesh(cap, rings=8, sectors=24), head_radius_m=clearance.options.law.head_radius_m, displacement_m=fine.displacement_m)
     np.testing.assert_allclose(P.pressure_MPa[k], 1e-6 * tiles.pressure_Pa, rtol=1e-9, atol=1e-12)
     assert P.pressure_MPa[k].max() > 0.0
     # frames without a field: NaN pressure, grey tiles, magenta rim, hidden marker

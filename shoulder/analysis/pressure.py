@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from shoulder.joint.cartilage import CapMesh, CartilageLayers, OffCap, cap_mesh, pressure_rows
-from shoulder.joint.glenoid import JointGeometry, native_rim_on
+from shoulder.joint.glenoid import JointGeometry
 
 __all__ = ["pressure_for_forces", "pressure_for_results", "pressure_table"]
 
@@ -66,7 +66,7 @@ def pressure_for_results(
         The model of ``results`` (its scapula ISB frame).
     results : shoulder.Results
     geometry : JointGeometry, optional
-        By default the native rim and orientation on the sphere of ``results.options.contact``.
+        By default the joint the solve used (``results.options.geometry``).
     layers : CartilageLayers, optional
         Paper 001's cartilage by default.
 
@@ -89,7 +89,7 @@ def pressure_for_results(
     import pandas as pd
 
     if geometry is None:
-        geometry = native_rim_on(results.options.contact)
+        geometry = results.options.geometry
     A_s = np.asarray(model.isb_frames["scapula"].rotation)
     forces = np.asarray(results.gh_force_body_N, float) @ A_s
     t = results.t

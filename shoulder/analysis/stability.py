@@ -13,7 +13,7 @@ import numpy as np
 
 from shoulder.errors import GeometryError
 from shoulder.joint.cartilage import CapMesh, CartilageLayers, cap_mesh, contact_pressure
-from shoulder.joint.glenoid import NATIVE, GlenoidCap, JointGeometry, native_rim_on, stability
+from shoulder.joint.glenoid import NATIVE, GlenoidCap, JointGeometry, stability
 
 __all__ = ["StabilityTest", "cartilage_stability_limit", "stability_for_results", "stability_test"]
 
@@ -110,15 +110,16 @@ def stability_for_results(model, results, cap: GlenoidCap | None = None):
     Columns: ``angle_deg`` (reaction from the glenoid axis), ``rim_angle_deg`` (in the contact's
     azimuth), ``azimuth_deg`` (0 anterior, 90 superior), ``stability_ratio`` and ``on_cap``. For
     the clearance law the contact point is where d points (the Hertz force is along −d), so a
-    frame with ``on_cap`` False is one whose head has left the cap: a loss of contact, which
-    :mod:`shoulder.loadsharing` does not see (its sphere has no rim).
+    frame with ``on_cap`` False is one whose head has left the cap: a loss of contact, which the load
+    sharing prevents by default (``Options.stability``; the solve's own figures are ``results.rim``)
+    and allows with ``stability=False`` (the unbounded socket).
 
-    ``cap`` defaults to the native rim and orientation on the sphere of ``results.options.contact``.
+    ``cap`` defaults to the cap of the joint the solve used (``results.options.geometry``).
     """
     import pandas as pd
 
     if cap is None:
-        cap = native_rim_on(results.options.contact).cap
+        cap = results.options.geometry.cap
     A_s = np.asarray(model.isb_frames["scapula"].rotation)
     s = stability(cap, np.asarray(results.gh_force_body_N, float) @ A_s)
     return pd.DataFrame(

@@ -69,6 +69,9 @@ __all__ = [
     "stability",
     "rim_cone_generators",
     "rim_cone_rows",
+    "rim_cone_shortfall",
+    "rim_cone_facets_for",
+    "rim_direction",
 ]
 
 
@@ -290,6 +293,54 @@ def rim_cone_rows(cap: GlenoidCap, R_gh=None, scapula_isb=None, *, facets: int =
     rows_isb = np.vstack([normals, cap.axis])
     C = rows_isb @ A_s.T @ R_gh
     return C, np.zeros(len(C)), np.full(len(C), np.inf)
+
+
+def rim_cone_shortfall(cap: GlenoidCap, facets: int, *, samples_per_facet: int = 65) -> float:
+    """How far the inscribed polyhedral cone of :func:`rim_cone_generators` falls inside the rim cone.
+
+    Both cones cut the plane one unit along −n (the cap's centre direction) in closed curves: the
+    rim's, of radius tan α(φ) in azimuth φ, and the polygon through its points at the generators'
+    azimuths (a facet is a plane through O, so its section is a straight segment). Along the ray
+    of azimuth φ the polygon is at s(φ) = (p_k × p_k+1) / (e_φ × (p_k+1 − p_k)). The shortfall is
+    1 − min_φ s(φ)/tan α(φ): one minus the smallest stability ratio on the polyhedral cone's
+    boundary, i.e. the most of the rim's stability the inscribed cone gives away. For a circular
+    rim it is 1 − cos(π/facets) (tested). The minimum is taken over ``samples_per_facet`` azimuths
+    per facet, ends included.
+    """
+    if facets < 3:
+        raise ValueError(f"facets={facets!r}: a polyhedral cone needs at least 3 facets")
+    step = 2.0 * np.pi / facets
+    phi_k = step * np.arange(facets + 1)
+    p = np.tan(cap.rim_angle(phi_k))[:, None] * np.column_stack([np.cos(phi_k), np.sin(phi_k)])
+    t = np.linspace(0.0, 1.0, samples_per_facet)
+    phi = (phi_k[:-1, None] + step * t[None, :]).ravel()
+    k = np.repeat(np.arange(facets), samples_per_facet)
+    a, b = p[k], p[k + 1]
+    e = np.column_stack([np.cos(phi), np.sin(phi)])
+    w = b - a
+    s = (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]) / (e[:, 0] * w[:, 1] - e[:, 1] * w[:, 0])
+    return float(1.0 - np.min(s / np.tan(cap.rim_angle(phi))))
+
+
+def rim_cone_facets_for(cap: GlenoidCap, tolerance: float = 0.02) -> int:
+    """The fewest facets whose inscribed cone's :func:`rim_cone_shortfall` is at most ``tolerance``."""
+    if not 0.0 < tolerance < 1.0:
+        raise ValueError(f"tolerance={tolerance!r}: a fraction in (0, 1)")
+    facets = 3
+    while rim_cone_shortfall(cap, facets) > tolerance:
+        facets += 1
+        if facets > 4096:
+            raise GeometryError(f"the rim of {cap} needs more than 4096 facets to be within {tolerance:.1%}")
+    return facets
+
+
+_DIRECTIONS = ("anterior", "anterosuperior", "superior", "posterosuperior", "posterior", "posteroinferior", "inferior", "anteroinferior")
+
+
+def rim_direction(azimuth) -> np.ndarray:
+    """The part of the rim an azimuth φ (rad, 0 anterior, π/2 superior) points to, in eight sectors of 45°."""
+    sector = np.round(np.asarray(azimuth, float) / (np.pi / 4)).astype(int) % 8
+    return np.asarray(_DIRECTIONS, dtype=object)[sector]
 
 
 # ----------------------------------------------------------------------------------------------

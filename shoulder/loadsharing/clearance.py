@@ -7,6 +7,11 @@ first frame starts from the ideal solution mapped through the inverse Hertz law;
 by default, from the segment's previous head positions extrapolated (``Options.hertz_start``).
 A secant (Broyden) model of the geometry's answer to d joins K_c, and a frame's later QPs keep
 its first A (chord steps). docs/loadsharing.md has the measurements behind each choice.
+
+With ``Options.stability`` the contact point must stay on the cap: the linearised force f_k + K_c Δd
+must lie inside the rim's polyhedral cone, C (f_k + K_c Δd) ≥ 0, rows on Δd of the Hertz QP (C the
+facets' inward normals and the axis, :func:`shoulder.loadsharing.qp.rim_rows`). At convergence Δd → 0
+and the rows hold for the Hertz force itself (checked).
 """
 
 from __future__ import annotations
@@ -14,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from shoulder.errors import InfeasibleFrame
-from shoulder.loadsharing.checks import check_balance, check_bounds, reserve_diagnosis
+from shoulder.loadsharing.checks import RIM_TOLERANCE, check_balance, check_bounds, reserve_diagnosis, rim_failure
 from shoulder.loadsharing.options import HertzStart
 from shoulder.loadsharing.terms import evaluate
 
@@ -73,16 +78,20 @@ def _start(study, k, constraints, target):
         return _extrapolate(study.history), 0
     if study.history and options.hertz_start is HertzStart.PREVIOUS:
         return study.history[-1].copy(), 0
-    eye3, zero3 = np.eye(3), np.zeros(3)
+    zero3 = np.zeros(3)
     terms = evaluate(model, study.data, study.setup, study.q[k], motion.v[k], motion.a[k], study.loads, constraints)
-    # Ideal joint: the GH force is free (humerus axes), a tiny cost keeps H positive definite.
-    solver.matrices(terms, gh_block=eye3, gh_bias=zero3, gh_cost=1e-10, emg_target=target)
+    # Ideal joint: the GH force is free (humerus axes; with the rim rows, scapula body axes), a tiny cost keeps
+    # H positive definite.
+    block = study.R_gh[k].T if solver.n_cone else np.eye(3)
+    solver.matrices(terms, gh_block=block, gh_bias=zero3, gh_cost=1e-10, emg_target=target)
     x, residual, info = solver.solve_built()
-    check_balance(model, motion, k, residual, info, options, "ideal",
-                  lambda: reserve_diagnosis(model, terms, options, eye3, zero3, 1e-10))
+    cone = (solver.cone_rows, np.zeros(solver.n_cone), lambda y: y) if solver.n_cone else None
+    check_balance(model, motion, k, residual, info, options, "ideal (the Hertz iteration's start)",
+                  lambda: reserve_diagnosis(model, terms, options, block, zero3, 1e-10, cone=cone))
     check_bounds(solver, x, motion, k, "ideal")
     # The ideal reaction through the inverse law.
-    return options.contact.displacement_for(study.R_gh[k] @ x[solver.lay.gh]), info.iter
+    y = x[solver.lay.gh]
+    return options.law.displacement_for(y if solver.n_cone else study.R_gh[k] @ y), info.iter
 
 
 def _iterate(study, k, d, constraints):
@@ -91,7 +100,8 @@ def _iterate(study, k, d, constraints):
     Returns (d, f, terms, x, residual, ProxSuite info, Hertz iterations, QP iterations) at convergence.
     """
     model, data, motion, options, setup, hertz = study.model, study.data, study.motion, study.options, study.setup, study.hertz
-    lay, gh_rows, contact, hertz_cost = hertz.lay, hertz.gh_rows, options.contact, 2.0 * options.proximal_weight
+    lay, gh_rows, contact, hertz_cost = hertz.lay, hertz.gh_rows, options.law, 2.0 * options.proximal_weight
+    rim, rim_binds = study.rim, False
     q, v, a = study.q[k], motion.v[k], motion.a[k]
     R_ghT = study.R_gh[k].T
     x_h = step = info = None
@@ -112,13 +122,20 @@ def _iterate(study, k, d, constraints):
             x_h[lay.gh] = 0.0
             residual = hertz.residual(x_h)
             if step_max < options.tolerance_m and np.abs(residual).max() < options.residual_tolerance_Nm:
+                if rim is not None and not np.min(rim @ f) >= -RIM_TOLERANCE * np.linalg.norm(f):
+                    raise InfeasibleFrame(rim_failure(model, options, motion, k, f, info.status.name, "clearance"))
                 return d, f, terms, x_h, residual, info, hertz_iterations, qp_count
             # The QP's linear model predicted a zero residual: what it missed on the GH rows along the step
             # is (to first order) the geometry's answer to d, which Broyden's update adds to the secant model.
-            if step_max >= _SECANT_MIN_STEP:
+            # (Not while the rim binds: the update then mixes the rim row's answer into the GH rows' model, and
+            # the iteration oscillated, converging to 1e-7 m only; without it the steps shrink ~25× per QP.)
+            if step_max >= _SECANT_MIN_STEP and not rim_binds:
                 study.secant += residual[gh_rows, None] * (step / (step @ step))
         block = (R_ghT @ K_c + study.secant) * 1e-3
         hertz.set_gh_block(block)
+        cone = None
+        if rim is not None:  # C (f + K_c Δd) ≥ 0, Δd in mm
+            cone = (rim @ K_c * 1e-3, -(rim @ f), lambda dx, f=f, K_c=K_c: f + K_c @ (1e-3 * dx))
         if hertz_iterations == options.max_iterations:
             last = "not evaluated" if x_h is None else f"{np.max(np.abs(residual)):.3g} N·m"
             raise InfeasibleFrame(
@@ -129,15 +146,22 @@ def _iterate(study, k, d, constraints):
             # Later QPs of a frame keep the first one's A (a chord step: ProxSuite then reuses its
             # factorisation) and move the difference to b about the last solution; the true linear
             # residual decides whether that was close enough, or the QP is solved again with the new A.
+            if cone is not None:
+                hertz.set_cone(l=cone[1])
             x_h, lin_residual, info = hertz.solve_chord(x_h)
             if not np.abs(lin_residual).max() <= _CHORD_FRACTION * options.residual_tolerance_Nm:
                 qp_count += info.iter
+                if cone is not None:
+                    hertz.set_cone(cone[0])
                 x_h, lin_residual, info = hertz.solve_built()
         else:
+            if cone is not None:
+                hertz.set_cone(cone[0], cone[1])
             x_h, lin_residual, info = hertz.solve_built()
         hertz_iterations += 1
+        rim_binds = cone is not None and hertz.cone_slack(x_h).min() <= 1e-6 * np.linalg.norm(f)
         check_balance(model, motion, k, lin_residual, info, options, f"clearance (QP {hertz_iterations})",
-                      lambda: reserve_diagnosis(model, terms, options, block, bias, hertz_cost))
+                      lambda: reserve_diagnosis(model, terms, options, block, bias, hertz_cost, cone=cone))
         check_bounds(hertz, x_h, motion, k, f"clearance (QP {hertz_iterations})")
         qp_count += info.iter
         step = 1e-3 * x_h[lay.gh]

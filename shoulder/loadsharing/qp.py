@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from proxsuite import proxqp
 
+from shoulder.joint.glenoid import rim_cone_rows
 from shoulder.loadsharing.options import Options, ThoraxContact, Weighting
 from shoulder.loadsharing.terms import FrameTerms
 from shoulder.model.model import Model
@@ -49,7 +50,7 @@ class StaticOptimisation:
         self.options, self.nv = options, nv
         lay = self.lay = Layout(nb, nv, options, n_contacts=n_contacts, gh=gh_rows is not None)
         self.gh_rows = gh_rows
-        self.n_cone = n_cone  # inequality rows C_gh y ≥ l on the GH variables (the rim cone)
+        self.n_cone = n_cone  # inequality rows C_gh y ≥ l on the GH variables (the rim cone, :meth:`set_cone`)
         self.weights = np.ones(nb) if weights is None else np.asarray(weights, float)
         # H is diagonal: ProxSuite then skips the dense products with it.
         self.qp = proxqp.dense.QP(lay.n, nv, n_cone, True, proxqp.dense.HessianType.Diagonal)
@@ -90,7 +91,8 @@ class StaticOptimisation:
         self._changed_H = self._changed_g = True
         self._C = np.zeros((n_cone, n)) if n_cone else None
         self._u_in = np.full(n_cone, BIG) if n_cone else None
-        self._l_in = None
+        self._l_in = np.zeros(n_cone) if n_cone else None
+        self._changed_C = self._changed_l = False
         self.last = None  # (H, g, A, b, lo, hi) of the last solve, for cross-checks with other solvers
 
     def matrices(self, terms: FrameTerms, *, gh_block=None, gh_bias=None, gh_cost=1e-10, emg_target=None):
@@ -177,51 +179,68 @@ class StaticOptimisation:
             self._g[:] = 0.0
             self._g_zero, self._changed_g = True, True
 
-    def solve(self, terms: FrameTerms, *, cone=None, **kwargs):
-        """Solve one QP; returns (x, equality residual A x − b, ProxSuite info).
-
-        ``cone`` = (C_gh (m, 3), l (m,)) adds the rows C_gh · y ≥ l on the GH variables y
-        (m = ``n_cone``, fixed at construction).
-        """
+    def solve(self, terms: FrameTerms, **kwargs):
+        """Solve one QP; returns (x, equality residual A x − b, ProxSuite info)."""
         self.matrices(terms, **kwargs)
-        return self.solve_built(cone=cone)
+        return self.solve_built()
 
-    def solve_built(self, *, cone=None):
+    def solve_built(self):
         """:meth:`solve` with the buffers already filled by :meth:`matrices`."""
-        x, info = self.solve_arrays(self._A, self._b, cone=cone)
+        x, info = self.solve_arrays(self._A, self._b)
         return x, self._A @ x - self._b, info
+
+    def set_cone(self, C_gh=None, l=None) -> None:
+        """The inequality rows C_gh · y ≥ l on the GH variables y: C_gh (n_cone, 3) and/or l (n_cone,).
+
+        What is given is passed to ProxSuite at the next solve; what is not stays as it was.
+        """
+        if C_gh is not None:
+            self._C[:, self.lay.gh] = C_gh
+            self._changed_C = True
+        if l is not None:
+            self._l_in[:] = l
+            self._changed_l = True
+
+    @property
+    def cone_rows(self) -> np.ndarray:
+        """C_gh (n_cone, 3): the rim rows on the GH variables."""
+        return self._C[:, self.lay.gh]
+
+    def cone_slack(self, x) -> np.ndarray:
+        """C x − l (n_cone,): the rim rows' slack at x (negative: violated)."""
+        return self._C[:, self.lay.gh] @ x[self.lay.gh] - self._l_in
 
     def restart(self) -> None:
         """Forget the warm start: the next solve initialises the same ProxSuite problem afresh."""
         self.initialised = False
         self.qp.settings.initial_guess = proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
 
-    def solve_arrays(self, A, b, *, cone=None, out=None):
-        """Solve the QP with these A and b (and the buffers' H, g and bounds); returns (x, ProxSuite info).
+    def solve_arrays(self, A, b, *, out=None):
+        """Solve the QP with these A and b (and the buffers' H, g, bounds and rim rows); returns (x, ProxSuite info).
 
         ``x`` is written into ``out`` when given.
         """
         H, g, lo, hi = self._H, self._g, self._lo, self._hi
-        if self.n_cone:
-            self._C[:, self.lay.gh], self._l_in = cone
         qp = self.qp
         first = not self.initialised
         if first:
             qp.init(H, g, A, b, self._C, self._l_in, self._u_in, lo, hi)
             self.initialised = True
-        elif self._changed_H or self._changed_g or self.n_cone:
+        elif self._changed_H or self._changed_g or self._changed_C or self._changed_l:
             # Only what changed: passing H (or C) makes ProxSuite re-scale it; A changes every frame.
             changed = {"A": A, "b": b}
             if self._changed_H:
                 changed["H"] = H
             if self._changed_g:
                 changed["g"] = g
-            if self.n_cone:
-                changed["C"], changed["l"] = self._C, self._l_in
+            if self._changed_C:
+                changed["C"] = self._C
+            if self._changed_l:
+                changed["l"] = self._l_in
             qp.update(**changed)
         else:
             qp.update(A=A, b=b)
-        self._changed_H = self._changed_g = False
+        self._changed_H = self._changed_g = self._changed_C = self._changed_l = False
         qp.solve()
         if first:
             qp.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
@@ -237,13 +256,20 @@ class StaticOptimisation:
 
     def solve_chord(self, x_ref):
         """Solve with the A of the last :meth:`solve_arrays` kept (ProxSuite reuses its factorisation) and
-        b − (A_now − A_kept) x_ref, which makes the kept A exact at x_ref; returns (x, A_now x − b_now, info)."""
-        if self._changed_H or self._changed_g or self.n_cone:
+        b − (A_now − A_kept) x_ref, which makes the kept A exact at x_ref; returns (x, A_now x − b_now, info).
+
+        The rim rows' C is kept too (only a new l, :meth:`set_cone`, is passed): their C_gh acts on Δd,
+        which x_ref has at 0, so the kept rows are exact there as well."""
+        if self._changed_H or self._changed_g or self._changed_C:
             return self.solve_built()
         A_kept = self.last[2]
         b = self._b - (self._A - A_kept) @ x_ref
         qp = self.qp
-        qp.update(b=b)
+        if self._changed_l:
+            qp.update(b=b, l=self._l_in)
+            self._changed_l = False
+        else:
+            qp.update(b=b)
         qp.solve()
         x = np.array(qp.results.x)
         self.last = (self._H, self._g, A_kept, b, self._lo, self._hi)
@@ -291,13 +317,26 @@ class StaticOptimisation:
 
 def model_solver(model: Model, options: Options, *, cone: bool = False) -> StaticOptimisation:
     """The QP of a model's frames: its bundles, velocity rows and GH rows, the cost weights of ``options``,
-    and with ``cone`` the rows of ``options.rim_cone``."""
+    and with ``cone`` and ``options.stability`` room for the rim rows (``options.facets`` + 1), set to those
+    of a GH force in the scapula's body axes (:func:`rim_rows`)."""
     hill = model.muscle_set.hill
     weights = None
     if options.weighting is Weighting.VOLUME:
         w = hill.max_isometric_force_N * hill.optimal_fibre_length_m
         weights = w / w.mean()
     gh = model.joints["gh"]
-    n_cone = options.rim_cone_facets + 1 if cone and options.rim_cone is not None else 0
-    return StaticOptimisation(len(model.bundles), model.nv, options, weights=weights, gh_rows=slice(gh.idx_v, gh.idx_v + 3), n_cone=n_cone)
+    rows = rim_rows(model, options) if cone and options.stability else None
+    qp = StaticOptimisation(len(model.bundles), model.nv, options, weights=weights, gh_rows=slice(gh.idx_v, gh.idx_v + 3),
+                            n_cone=0 if rows is None else len(rows))
+    if rows is not None:
+        qp.set_cone(rows, np.zeros(len(rows)))
+    return qp
+
+
+def rim_rows(model: Model, options: Options) -> np.ndarray:
+    """C (facets + 1, 3): C f ≥ 0 keeps a GH force f on the humerus (scapula body axes) inside the rim cone of
+    ``options.geometry.cap`` (:func:`~shoulder.joint.glenoid.rim_cone_rows`: the facets, then n·f ≥ 0)."""
+    C, _, _ = rim_cone_rows(options.geometry.cap, None, np.asarray(model.isb_frames["scapula"].rotation),
+                            facets=options.facets, max_ratio=options.rim_cone_max_ratio)
+    return C
 

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shoulder.joint.glenoid import GlenoidCap, stability
 from shoulder.kinematics import Motion
 from shoulder.loadsharing.options import GH, Options
 from shoulder.loadsharing.terms import REACTION_JOINTS
@@ -40,6 +41,9 @@ class Results:
     reaction_moments_Nm: np.ndarray  # (n, 4, 3)
     rnea_residual: np.ndarray  # (n,) largest |τ| of RNEA with all solved forces, off the GH translation rows
     status: tuple = ()  # (n,) ProxSuite status of each frame's last QP
+    stability_ratio: np.ndarray | None = None  # (n,) tan θ / tan α(φ) on the solve's cap (1 at the rim; 0 for no force)
+    contact_point_isb_m: np.ndarray | None = None  # (n, 3) where −f meets the cap's sphere, from its centre, ISB; NaN for no force
+    binding_facet: np.ndarray | None = None  # (n,) the rim cone's facet the reaction lies on, −1 for none (or stability off)
 
     @property
     def t(self) -> np.ndarray:
@@ -74,11 +78,30 @@ class Results:
         """
         d = 1e3 * np.linalg.norm(self.translation_body_m, axis=1)
         if self.gh is GH.CLEARANCE:
-            delta = d - 1e3 * self.options.contact.clearance_m
+            delta = d - 1e3 * self.options.law.clearance_m
         else:
             delta = np.zeros_like(d)
         force = np.linalg.norm(self.gh_force_body_N, axis=1)
         return self._frame(np.column_stack([d, delta, force]), ("distance_mm", "penetration_mm", "force_N"))
+
+    @property
+    def rim(self):
+        """Per frame, the reaction on the solve's glenoid (``options.geometry.cap``): stability ratio, the
+        contact point on the cap (mm from the sphere's centre, ISB: anterior, superior, lateral), its azimuth
+        (0 anterior, 90 superior) and the rim cone's facet it binds on (−1: none)."""
+        import pandas as pd
+
+        point = 1e3 * self.contact_point_isb_m
+        local = self.contact_point_isb_m @ self.options.geometry.cap.frame
+        return pd.DataFrame(
+            {
+                "stability_ratio": self.stability_ratio,
+                "contact_anterior_mm": point[:, 0], "contact_superior_mm": point[:, 1], "contact_lateral_mm": point[:, 2],
+                "azimuth_deg": np.rad2deg(np.arctan2(local[:, 1], local[:, 0])),
+                "binding_facet": self.binding_facet,
+            },
+            index=pd.Index(self.t, name="time_s"),
+        )
 
     @property
     def solver(self):
@@ -147,7 +170,31 @@ class Results:
             "thorax_forces_N": self.thorax_forces,
             "residual_Nm": self.residual.to_frame(),
             "contact": self.contact,
+            "rim": self.rim,
             "solver": self.solver,
         }
         out.update({f"reaction_{j}": self.joint_reaction_N(j) for j in REACTION_JOINTS})
         return out
+
+
+def rim_state(cap: GlenoidCap, C, gh_force_isb_N, tolerance: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Stability ratio (n,), contact point (n, 3) m and binding facet (n,) of GH forces (n, 3) N on a cap (ISB).
+
+    ``C`` (facets + 1, 3) are the rim rows on a force in the ISB frame (None: no rows, every facet −1); a
+    facet binds where its slack is at most ``tolerance`` |f| (the smallest slack of the facets, not the
+    axis row). A zero force has ratio 0 and no contact point (NaN).
+    """
+    f = np.asarray(gh_force_isb_N, float)
+    magnitude = np.linalg.norm(f, axis=1)
+    live = magnitude > 0
+    ratio, point = np.zeros(len(f)), np.full((len(f), 3), np.nan)
+    facet = np.full(len(f), -1)
+    if live.any():
+        s = stability(cap, f[live])
+        ratio[live], point[live] = s.ratio, s.contact_point_m
+        if C is not None:
+            slack = f[live] @ np.asarray(C)[:-1].T
+            k = np.argmin(slack, axis=1)
+            binds = slack[np.arange(len(k)), k] <= tolerance * magnitude[live]
+            facet[np.flatnonzero(live)[binds]] = k[binds]
+    return ratio, point, facet

@@ -43,9 +43,10 @@ from shoulder.loadsharing.parallel import (
     segments,
     worker_count,
 )
-from shoulder.loadsharing.qp import model_solver
+from shoulder.loadsharing.qp import model_solver, rim_rows
 from shoulder.loadsharing.reactions import external_wrenches, reactions
-from shoulder.loadsharing.results import Results
+from shoulder.loadsharing.checks import RIM_TOLERANCE
+from shoulder.loadsharing.results import Results, rim_state
 from shoulder.loadsharing.terms import (
     constraint_rows,
     load_torques,
@@ -105,10 +106,12 @@ class Study:
         loads = tuple(options.loads) + ((held_mass_force(model, options.hand_mass_kg),) if options.hand_mass_kg else ())
         self.loads = setup.loads(model, loads)
         self.emg = emg_targets(model, motion, options.emg)
-        self.solver = model_solver(model, options, cone=gh is GH.IDEAL)
+        self.solver = model_solver(model, options, cone=True)
         # The Hertz sequence has its own QP: its GH variables are Δd (mm), not a force, and sharing one
-        # warm start between the two kinds of problem slowed both down (up to 1171 iterations).
-        self.hertz = model_solver(model, options) if gh is GH.CLEARANCE else None
+        # warm start between the two kinds of problem slowed both down (up to 1171 iterations). Its rim rows
+        # change with K_c at every iteration (:mod:`.clearance`).
+        self.hertz = model_solver(model, options, cone=True) if gh is GH.CLEARANCE else None
+        self.rim = rim_rows(model, options) if options.stability else None  # C f ≥ 0, f in scapula body axes
         n, nb, nv = motion.n_frames, len(model.bundles), model.nv
         self.activations, self.forces = np.zeros((n, nb)), np.zeros((n, nb))
         self.gh_force, self.translation = np.zeros((n, 3)), np.zeros((n, 3))
@@ -205,12 +208,17 @@ class Study:
         tau -= self.reserves
         # What RNEA leaves on the GH translational rows must be the GH force on the humerus (humerus axes).
         tau[:, solver.gh_rows] -= np.einsum("nji,nj->ni", self.R_gh, self.gh_force)
+        A_s = np.asarray(self.model.isb_frames["scapula"].rotation)
+        # The rows on an ISB force: C_body A_s (f_body = A_s f_isb); a row binds within 1e-4 |f| (the clearance
+        # law's rows hold at its converged Δd, to about K_c · 1e-7 m).
+        C_isb = None if self.rim is None else self.rim @ A_s
+        ratio, point, facet = rim_state(self.options.geometry.cap, C_isb, self.gh_force @ A_s, 100.0 * RIM_TOLERANCE)
         return Results(
             model=self.model, motion=self.motion, gh=self.gh, options=self.options, status=tuple(self.statuses),
             activations=self.activations, forces_N=self.forces, gh_force_body_N=self.gh_force,
             translation_body_m=self.translation, thorax_forces_N=self.thorax, conoid_N=self.conoid,
             reserves=self.reserves, residual_Nm=self.residual, iterations=self.iterations,
             qp_iterations=self.qp_iterations, q=self.q, reaction_forces_N=forces, reaction_moments_Nm=moments,
-            rnea_residual=np.abs(tau).max(axis=1),
+            rnea_residual=np.abs(tau).max(axis=1), stability_ratio=ratio, contact_point_isb_m=point, binding_facet=facet,
         )
 

@@ -203,12 +203,16 @@ class ConeResults:
 def solve_with_rim_cone(model: Model, motion: Motion, cap: GlenoidCap, options: Options | None = None, *, facets: int = 16, max_ratio: float = 1.0) -> ConeResults:
     """Ideal-GH load sharing with the reaction kept inside the glenoid's polyhedral rim cone.
 
-    ``shoulder.solve`` with ``Options(rim_cone=cap)`` (the constraint lives in
+    ``shoulder.solve`` with ``Options(stability=True)`` on a joint of this cap (the constraint lives in
     :mod:`shoulder.loadsharing`); raises :class:`~shoulder.errors.InfeasibleFrame` where the
     muscles cannot keep the reaction on the cap. ``max_ratio`` < 1 narrows the cone (a margin).
     """
     options = Options() if options is None else options
-    opt = dataclasses.replace(options, rim_cone=cap, rim_cone_facets=facets, rim_cone_max_ratio=max_ratio)
+    law = options.law
+    if abs(law.head_radius_m + law.clearance_m - cap.sphere_radius_m) > 1e-12:  # (the ideal law sees only the cap's angles)
+        law = dataclasses.replace(law, head_radius_m=cap.sphere_radius_m - law.clearance_m)
+    joint = JointGeometry(name="given cap", contact=law, cap=cap)
+    opt = dataclasses.replace(options, joint=joint, contact=None, stability=True, rim_cone_facets=facets, rim_cone_max_ratio=max_ratio)
     res = solve(model, motion, GH.IDEAL, opt)
     return ConeResults(
         motion=motion,
@@ -296,7 +300,7 @@ def rotation_study(model: Model, *, geometries=(NATIVE, OSTEOARTHRITIC), motion:
     options = Options() if options is None else options
     clearance, cone = {}, {}
     for g in geometries:
-        opt = dataclasses.replace(options, contact=g.contact)
+        opt = dataclasses.replace(options, joint=g, contact=None)
         clearance[g.name] = solve(model, motion, GH.CLEARANCE, opt)
         cone[g.name] = solve_with_rim_cone(model, motion, g.cap, opt, max_ratio=max_ratio)
     rotation = np.rad2deg(motion.angles[:, ANGLE_NAMES.index("humerus_yy")])

@@ -19,7 +19,7 @@ import numpy as np
 
 from shoulder.errors import GeometryError
 from shoulder.joint.cartilage import cap_mesh, contact_pressure
-from shoulder.joint.glenoid import GlenoidCap, native_rim_on
+from shoulder.joint.glenoid import GlenoidCap
 from shoulder.viewer.colours import (
     NO_FIELD_RIM_COLOUR,
     PRESSURE_MAX_MPA,
@@ -81,8 +81,8 @@ def rim_outline(cap: GlenoidCap, n: int = 97) -> np.ndarray:
 
 
 def default_geometry(results):
-    """The joint geometry the viewer's pressure uses by default: :data:`~shoulder.joint.glenoid.NATIVE`'s rim on the results' sphere (as :func:`~shoulder.analysis.pressure.pressure_for_results`)."""
-    return native_rim_on(results.options.contact)
+    """The joint geometry the viewer's pressure uses by default: the solve's (``results.options.geometry``, as :func:`~shoulder.analysis.pressure.pressure_for_results`)."""
+    return results.options.geometry
 
 
 def pressure_frames(
@@ -217,7 +217,7 @@ def closeup_frames(model, results, frames, *, magnification: float = 10.0, press
     contact = -cap.sphere_radius_m * direction
     on_cap = np.isfinite(contact[:, 0]) & np.asarray(cap.contains(np.nan_to_num(contact)), bool)
     plane = lambda p: 1e3 * (np.asarray(p) @ G)[..., :2]  # noqa: E731 (ISB from O, m) -> (u, v) mm
-    clearance = results.options.contact.clearance_m if results.gh.value == "clearance" else 0.0
+    clearance = results.options.law.clearance_m if results.gh.value == "clearance" else 0.0
     tiles = colours = centroid = None
     if pressure is not None:
         tiles, colours, centroid = plane(pressure.tiles), pressure.colours, plane(pressure.centroid)

@@ -329,7 +329,7 @@ def scene_frames(
     visuals = urdf_visuals(model)
     kin = _kinematics(model, results, frames, visuals, _Topology(model.muscle_set, arc_samples))
     head = kin.head
-    contact = results.options.contact
+    contact = results.options.law
     force = np.einsum("nij,nj->ni", kin.R_scapula, results.gh_force_body_N[frames])
     magnitude = np.linalg.norm(force, axis=1)
     u = np.where(magnitude[:, None] > 1e-9, force / np.maximum(magnitude, 1e-300)[:, None], (0.0, 1.0, 0.0))
