@@ -580,7 +580,7 @@ def test_reserves_never_stand_in_for_the_gh_contact(model, motion):
     res = solve(model, motion, GH.CLEARANCE, Options(reserves=True))
     gh = model.joints["gh"]
     assert np.all(res.reserves[:, gh.idx_v : gh.idx_v + 3] == 0.0)
-    law = res.options.contact
+    law = res.options.law
     d = np.linalg.norm(res.translation_body_m, axis=1)
     np.testing.assert_allclose(d, law.clearance_m + (np.linalg.norm(res.gh_force_body_N, axis=1) / law.stiffness) ** (1 / law.exponent), atol=1e-15)
     assert np.abs(res.reserves).max() < 1e-3  # a feasible motion needs next to none

@@ -22,7 +22,7 @@ from typing import Mapping
 import numpy as np
 
 from shoulder.analysis.stability import stability_for_results
-from shoulder.joint.glenoid import NATIVE, GlenoidCap
+from shoulder.joint.glenoid import GlenoidCap
 from shoulder.kinematics.angles import humerothoracic_angles_deg
 from shoulder.loadsharing import Results
 
@@ -47,9 +47,8 @@ def abscissa(results: Results) -> tuple[np.ndarray, str]:
 
 
 def glenoid_cap(results: Results) -> GlenoidCap:
-    """The native rim and orientation on the sphere of the results' contact law (as stability_for_results)."""
-    c = NATIVE.cap
-    return GlenoidCap.for_contact(results.options.contact, height_m=c.height_m, width_m=c.width_m, version_rad=c.version_rad, inclination_rad=c.inclination_rad)
+    """The cap of the joint the results were solved with (``results.options.geometry``)."""
+    return results.options.geometry.cap
 
 
 def _styles(named: Mapping[str, Results]) -> dict[str, str]:

@@ -35,7 +35,7 @@ def describe_law(gh: GH, options: Options) -> str:
     """The GH law and its parameters, in the units papers use."""
     if gh is GH.IDEAL:
         return "ideal: a ball joint, the head centre fixed at the glenoid centre"
-    c = options.contact
+    c = options.law
     k = c.stiffness / 1000.0**c.exponent  # N/m^n -> N/mm^n
     return (
         f"clearance: Hertz contact F = K δ^{c.exponent:g}, head radius {1e3 * c.head_radius_m:g} mm, "
