@@ -57,9 +57,9 @@ def describe_options(options: Options) -> str:
         parts.append(f"{len(options.loads)} external point force{'s' * (len(options.loads) > 1)}")
     if options.emg:
         parts.append(f"EMG bounds on {len(options.emg)} muscle{'s' * (len(options.emg) > 1)}")
-    if options.rim_cone is not None:
-        parts.append("GH force kept inside the rim's cone")
-    shown = {"hand_mass_kg", "thorax_contact", "conoid", "weighting", "reserves", "loads", "emg", "rim_cone", "contact", "progress", "workers"}
+    parts.append(f"joint {options.geometry.name}")
+    parts.append("GH reaction kept inside the glenoid rim" if options.stability else "unbounded socket (no rim)")
+    shown = {"hand_mass_kg", "thorax_contact", "conoid", "weighting", "reserves", "loads", "emg", "joint", "contact", "stability", "progress", "workers"}
     others = [name for name in Options.__dataclass_fields__ if name not in shown and getattr(options, name) != getattr(default, name)]
     parts.append(f"other options changed: {', '.join(others)}" if others else "other options at their defaults")
     return ", ".join(parts)
