@@ -41,7 +41,8 @@ def test_abduction_results_folder(abduction_dir, model):
     assert meta["model_data_sha256"] == model.data_hash
     assert meta["parameters"]["rate_hz"] == 5.0 and meta["parameters"]["hand_mass_kg"] == 0.5
     assert meta["results"]["clearance"]["options"]["hand_mass_kg"] == 0.5
-    assert meta["results"]["clearance"]["options"]["contact"]["clearance_m"] == pytest.approx(0.0017)
+    assert meta["results"]["clearance"]["options"]["joint"]["contact"]["clearance_m"] == pytest.approx(0.0017)
+    assert meta["results"]["clearance"]["options"]["stability"] is True
     assert meta["command"].startswith("shoulder abduction --rate-hz 5")
     assert meta["versions"]["numpy"] == np.__version__
     for law in ("ideal", "clearance"):
