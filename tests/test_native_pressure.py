@@ -49,7 +49,9 @@ def tiny_mesh():
 def clearance_solve(model):
     """The GH reactions of a clearance abduction (10 Hz) in the scapula's ISB frame, and the geometry of pressure_for_results."""
     motion = shoulder.abduction(model=model, duration_s=3.0, rate_hz=10.0)
-    results = ls.solve(model, motion, ls.GH.CLEARANCE)
+    # The unbounded socket: its reactions leave the cap at the start of the abduction (the rim in the solve
+    # would keep every frame on it), so both kinds of outcome are covered.
+    results = ls.solve(model, motion, ls.GH.CLEARANCE, ls.Options(stability=False))
     contact = results.options.law
     c = NATIVE.cap
     cap = GlenoidCap.for_contact(contact, height_m=c.height_m, width_m=c.width_m, version_rad=c.version_rad, inclination_rad=c.inclination_rad)
