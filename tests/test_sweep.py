@@ -74,7 +74,12 @@ def test_dask_two_workers_equals_serial(spec_file, serial, tmp_path):
     pids = {json.loads(p.read_text())["worker_pid"] for p in (tmp_path / "dask" / "cases").glob("*.json")}
     assert len(pids) == 2 and os.getpid() not in pids
     assert list(report.summary["key"]) == list(serial.summary["key"])
-    np.testing.assert_allclose(_numbers(report.summary), _numbers(serial.summary), rtol=1e-9, atol=1e-9)
+    # The largest equilibrium residual is the solver's leftover below its 1e-6 N·m tolerance: ProxSuite's path to it
+    # varies with a process's memory layout (with the rim's inequality rows, by a few iterations), so its value is
+    # compared against the tolerance, and every other figure to 1e-9.
+    residual = "largest_residual_Nm"
+    assert report.summary[residual].max() <= 1e-6 and serial.summary[residual].max() <= 1e-6
+    np.testing.assert_allclose(_numbers(report.summary.drop(columns=[residual])), _numbers(serial.summary.drop(columns=[residual])), rtol=1e-9, atol=1e-9)
 
 
 def test_killed_sweep_resumes_every_case_once(spec_file, serial, tmp_path):
