@@ -87,6 +87,7 @@ FILES: tuple[FileDoc, ...] = (
             "sphere): its angle to the glenoid axis, the rim's angle in its azimuth, the azimuth (0 anterior, 90 superior), "
             "stability ratio (1 at the rim), on_cap (1 inside)",
             "deg, 1", GLENOID_FACE),  # fmt: skip
+    FileDoc("joint", "rim", "the GH reaction on the solve's glenoid: stability ratio (1 at the rim), the contact point on the cap, its azimuth (0 anterior, 90 superior) and the rim cone's binding facet (-1 none)", "mm, deg", ISB_SCAPULA),
     FileDoc("joint", "thorax_forces_N", "normal forces of the thorax on the scapula at TS and AI (along the thorax ellipsoid's normal)", "N"),
     FileDoc("joint", "reaction_sc", "force and moment of the thorax on the clavicle at SC", "N, N·m", ISB_PROXIMAL),
     FileDoc("joint", "reaction_ac", "force and moment of the clavicle on the scapula at AC", "N, N·m", ISB_PROXIMAL),
