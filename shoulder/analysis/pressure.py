@@ -68,7 +68,7 @@ def pressure_for_results(
     geometry : JointGeometry, optional
         By default the joint the solve used (``results.options.geometry``).
     layers : CartilageLayers, optional
-        Paper 001's cartilage by default.
+        Forcades Pujol (2014)'s cartilage by default.
 
     off_cap : OffCap
         A frame whose reaction points beyond the rim (the head leaves the glenoid: a loss of

@@ -51,7 +51,7 @@ def stability_test(
     cartilage: bool = True,
     geometry: JointGeometry | None = None,
 ) -> StabilityTest:
-    """The stability test of Anglin et al. (2001) as run by paper 001: a normal load plus a transverse one.
+    """The stability test of Anglin et al. (2001) as run by Forcades Pujol (2014): a normal load plus a transverse one.
 
     ``normal_N`` presses the head into the glenoid along the line between the centres (the
     glenoid axis n), ``transverse_N`` pushes it along ``direction``, a vector in the scapula's
@@ -68,7 +68,7 @@ def stability_test(
         With the cartilage layers (the default), the limit is the largest transverse force the
         elastic layers carry (:func:`shoulder.analysis.pressure.cartilage_stability_limit`): on a nearly
         conforming cap the whole cap is loaded and the head rides over the rim before the
-        resultant reaches it. This is what paper 001's FE model, which has cartilage, tests.
+        resultant reaches it. This is what Forcades Pujol (2014)'s FE model, which has cartilage, tests.
         ``False`` gives the rigid closed form ``normal_N · tan α``.
     geometry : JointGeometry, optional
         The joint (head, clearance, cap) for the cartilage limit; :data:`NATIVE` by default.

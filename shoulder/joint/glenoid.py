@@ -40,12 +40,12 @@ of glenoid version. J Bone Joint Surg Am 74(7):1032-1037, 1992.
 Lippitt S, Matsen F. Mechanisms of glenohumeral joint stability. Clin Orthop Relat Res
 291:20-28, 1993.
 Anglin C et al. 2001, the glenoid-prosthesis loading test (750 N between the centres plus a
-transverse load) as quoted by paper 001 (Forcades Pujol 2014, sections 3.5.2 and 4.2).
+transverse load) as quoted by (Forcades Pujol 2014, sections 3.5.2 and 4.2).
 Quental C, Folgado J, Ambrósio J, Monteiro J. A new shoulder model with a biologically
-inspired glenohumeral joint. Med Eng Phys 38(9):969-977, 2016 (paper 000).
+inspired glenohumeral joint. Med Eng Phys 38(9):969-977, 2016 (Quental et al. 2016).
 Büchler P, Ramaniraka NA, Rakotomanana LR, Iannotti JP, Farron A. A finite element model
 of the shoulder: application to the comparison of normal and osteoarthritic joints.
-Clin Biomech 17(9-10):630-639, 2002 (paper 002).
+Clin Biomech 17(9-10):630-639, 2002 (Büchler et al. 2002).
 """
 
 from __future__ import annotations
@@ -89,7 +89,7 @@ def _rot_y(angle: float) -> np.ndarray:
 class GlenoidCap:
     """A spherical glenoid cap with an elliptic rim, in the scapula's ISB frame (SI units).
 
-    Defaults: the sphere of paper 000's joint (head 25 mm + clearance 1.7 mm), the male mean
+    Defaults: the sphere of the joint of Quental et al. (2016) (head 25 mm + clearance 1.7 mm), the male mean
     glenoid height 37.5 mm and width 27.8 mm, version −1.2° (retroversion) and inclination
     4.2° (superior) of Churchill et al. (2001, 172 scapulae, men).
 
@@ -373,9 +373,9 @@ NATIVE = JointGeometry(
     name="native",
     contact=_NATIVE_CONTACT,
     cap=GlenoidCap.for_contact(_NATIVE_CONTACT),
-    source="paper 000 (head 25 mm, clearance 1.7 mm, K = 500 N/mm^1.5, n = 1.5); rim and orientation: Churchill et al. 2001, men",
+    source="Quental et al. 2016 (head 25 mm, clearance 1.7 mm, K = 500 N/mm^1.5, n = 1.5); rim and orientation: Churchill et al. 2001, men",
 )
-"""Paper 000's joint with a glenoid of mean male size and orientation (Churchill et al. 2001)."""
+"""The joint of Quental et al. (2016) with a glenoid of mean male size and orientation (Churchill et al. 2001)."""
 
 # Anatomical TSA: CoCr head 24 mm on a UHMWPE glenoid with a 5 mm radial mismatch (a
 # non-conforming design; current components use mismatches of a few mm). Hertz for a sphere of
@@ -396,9 +396,9 @@ ANATOMICAL_TSA = JointGeometry(
 )
 """A non-conforming anatomical total shoulder arthroplasty (values assumed, see ``source``)."""
 
-# Osteoarthritic-like (paper 002 describes a flattened head and glenoid and a changed
+# Osteoarthritic-like (Büchler et al. (2002) describes a flattened head and glenoid and a changed
 # retroversion without numbers): head radius of curvature 28 mm instead of 25 (flattened),
-# paper 000's clearance and stiffness, the glenoid 11° retroverted (the OA mean of Friedman
+# the clearance and stiffness of Quental et al. (2016), the glenoid 11° retroverted (the OA mean of Friedman
 # et al. 1992), same rim extents.
 _OA_CONTACT = HertzContact.from_mm(head_radius_mm=28.0, clearance_mm=1.7, stiffness_N_per_mm_n=500.0, exponent=1.5)
 OSTEOARTHRITIC = JointGeometry(
@@ -406,8 +406,8 @@ OSTEOARTHRITIC = JointGeometry(
     contact=_OA_CONTACT,
     cap=GlenoidCap.for_contact(_OA_CONTACT, height_m=0.0375, width_m=0.0278, version_rad=float(np.deg2rad(-11.0)), inclination_rad=float(np.deg2rad(4.2))),
     source=(
-        "paper 002 (flattened head and glenoid, retroversion; no values given): head 28 mm (assumed), clearance 1.7 mm and "
-        "K = 500 N/mm^1.5 (paper 000), version -11° (OA mean, Friedman et al. 1992), rim as native"
+        "Büchler et al. 2002 (flattened head and glenoid, retroversion; no values given): head 28 mm (assumed), clearance 1.7 mm and "
+        "K = 500 N/mm^1.5 (Quental et al. 2016), version -11° (OA mean, Friedman et al. 1992), rim as native"
     ),
 )
 """An osteoarthritic-like joint: flattened head, retroverted glenoid (values partly assumed, see ``source``)."""

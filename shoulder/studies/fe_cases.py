@@ -1,16 +1,16 @@
 """The cases of the finite-element papers, run with the multibody surrogate.
 
-* :func:`stability_cases`: the stability test of paper 001 (T3), 750 N between the centres
+* :func:`stability_cases`: the stability test of Forcades Pujol (2014), 750 N between the centres
   plus 430 N transverse, downward and backward, beside the FE's verdicts.
-* :func:`t1_pressure`: the EMG-assisted GH forces of paper 001 (T1) applied between the
-  centres, and the cartilage pressure they give, beside the FE's 7.3 MPa at 90° (T2).
+* :func:`t1_pressure`: the EMG-assisted GH forces of Forcades Pujol (2014) applied between the
+  centres, and the cartilage pressure they give, beside the FE's 7.3 MPa at 90°.
 * :func:`rotation_motion` and :func:`rotation_study`: internal and external rotation at the
-  side (40° internal to 30° external, paper 002, B2) for the native and the osteoarthritic
+  side (40° internal to 30° external; Büchler et al. 2002) for the native and the osteoarthritic
   geometry: translations, stability and the contact centroid.
 * :func:`solve_with_rim_cone`: the ideal-joint load sharing with the reaction kept inside
   the glenoid's rim cone (a prototype of the optional QP constraint; see
   :func:`shoulder.joint.glenoid.rim_cone_rows`).
-* :func:`experimental_shoulder`: the rig of paper 003 (E1) at 90° abduction: the muscle forces
+* :func:`experimental_shoulder`: the rig of the experimental-shoulder validation study at 90° abduction: the muscle forces
   the model predicts for its load, beside the rig's, and the GH reaction that the rig's forces
   imply along the model's lines of action.
 
@@ -53,13 +53,13 @@ from shoulder.model import GRAVITY_M_S2, Model
 from shoulder.muscles import body_wrenches, line_coordinates
 
 # ----------------------------------------------------------------------------------------------
-# Paper 001: stability test (T3) and pressure at the EMG-assisted loads (T1, T2)
+# Forcades Pujol (2014): stability test and pressure at the EMG-assisted loads
 
 T3_FE = {
-    "inferior": {"stable": True, "limit_N": None, "note": "stable at 430 N; peak pressure 15.14 MPa (paper 001, 4.2.1)"},
-    "posterior": {"stable": False, "limit_N": 50.0, "note": "unstable at 430 N; stable at about 50 N with 6 MPa (paper 001, 4.2.2)"},
+    "inferior": {"stable": True, "limit_N": None, "note": "stable at 430 N; peak pressure 15.14 MPa (Forcades Pujol 2014, 4.2.1)"},
+    "posterior": {"stable": False, "limit_N": 50.0, "note": "unstable at 430 N; stable at about 50 N with 6 MPa (Forcades Pujol 2014, 4.2.2)"},
 }
-"""Paper 001's FE verdicts of the stability test (reference T3)."""
+"""Forcades Pujol (2014)'s FE verdicts of the stability test."""
 
 T3_DIRECTIONS = {"inferior": (0.0, -1.0, 0.0), "posterior": (-1.0, 0.0, 0.0)}
 
@@ -71,14 +71,14 @@ T1_FORCES_N = {
     120: (635.9, -11.8, -308.1),
     150: (325.4, -9.39, -431.0),
 }
-"""GH force vectors of the EMG-assisted model of abduction, N, by abduction angle (paper 001, A.4; reference T1)."""
+"""GH force vectors of the EMG-assisted model of abduction, N, by abduction angle (Forcades Pujol 2014, A.4)."""
 
 T2_PEAK_MPA_AT_90 = 7.3
-"""Paper 001's FE peak contact pressure at 90° abduction with the T1 force between the centres (reference T2)."""
+"""Forcades Pujol (2014)'s FE peak contact pressure at 90° abduction with the EMG-assisted force between the centres."""
 
 
 def stability_cases(model: Model | None = None, *, cap: GlenoidCap | None = None, layers: CartilageLayers | None = None, geometry: JointGeometry = NATIVE):
-    """The stability test of paper 001 (T3) on the cap, beside the FE's results (DataFrame).
+    """The stability test of Forcades Pujol (2014) on the cap, beside the FE's results (DataFrame).
 
     Rows: inferior and posterior at 430 N, and posterior at the FE's stable 50 N. Columns: the
     rigid sphere-in-cap verdict, rim angle, stability ratio and largest stable transverse force
@@ -108,9 +108,9 @@ def stability_cases(model: Model | None = None, *, cap: GlenoidCap | None = None
 
 
 def t1_pressure(geometry: JointGeometry = NATIVE, *, laws=tuple(LayerLaw), layers: CartilageLayers | None = None):
-    """Peak pressure, contact area and force of T1's loads applied between the centres (DataFrame).
+    """Peak pressure, contact area and force of the EMG-assisted loads applied between the centres (DataFrame).
 
-    Paper 001 (3.5.3) applies the magnitude of each T1 vector along the line from the head's
+    Forcades Pujol (2014, section 3.5.3) applies the magnitude of each EMG-assisted force vector along the line from the head's
     centre to the glenoid's centre: here, along the glenoid axis. One peak column per layer law.
     """
     import pandas as pd
@@ -132,7 +132,7 @@ def t1_pressure(geometry: JointGeometry = NATIVE, *, laws=tuple(LayerLaw), layer
 
 
 # ----------------------------------------------------------------------------------------------
-# Paper 002: internal and external rotation at the side (B2)
+# Büchler et al. (2002): internal and external rotation at the side
 
 
 def rotation_motion(
@@ -229,7 +229,7 @@ B2_FE = {
     "native": {"internal_40_N": 31.5, "external_30_N": 31.9, "finding": "contact centred in the glenoid"},
     "osteoarthritic": {"internal_40_N": 41.2, "external_30_N": 77.4, "finding": "posterior subluxation in external rotation"},
 }
-"""Paper 002's contact forces (tables 2-3) and findings (reference B2)."""
+"""The contact forces of Büchler et al. (2002) (tables 2-3) and findings."""
 
 
 @dataclass
@@ -287,7 +287,7 @@ the rim and the elastic layers cannot carry it (see :func:`~shoulder.analysis.pr
 
 
 def rotation_study(model: Model, *, geometries=(NATIVE, OSTEOARTHRITIC), motion: Motion | None = None, options: Options | None = None, max_ratio: float = ROTATION_MAX_RATIO) -> RotationStudy:
-    """IR/ER at the side (paper 002) for each geometry, with the clearance law and with the rim-cone ideal law.
+    """IR/ER at the side (Büchler et al. 2002) for each geometry, with the clearance law and with the rim-cone ideal law.
 
     The clearance law sees only the geometry's contact (K, n, c): the isotropic sphere in
     sphere does not know where the rim is, so version changes nothing in its solution; its
@@ -308,7 +308,7 @@ def rotation_study(model: Model, *, geometries=(NATIVE, OSTEOARTHRITIC), motion:
 
 
 # ----------------------------------------------------------------------------------------------
-# Paper 003: the experimental shoulder at 90° abduction (E1)
+# the experimental-shoulder validation study: the experimental shoulder at 90° abduction
 
 E1_MEASURED_N = {
     "deltoid_1": 110.9,
@@ -317,11 +317,11 @@ E1_MEASURED_N = {
     "infraspinatus": 88.9,
     "supraspinatus": 67.1,
 }
-"""The rig's measured muscle forces at 90° abduction, N (paper 003, table 1; reference E1)."""
+"""The rig's measured muscle forces at 90° abduction, N (the experimental-shoulder validation study, table 1)."""
 
 E1_WEIGHT_N = 17.25
 E1_WEIGHT_DISTANCE_M = 0.277
-"""External weight and its distance from the top of the humeral head (paper 003)."""
+"""External weight and its distance from the top of the humeral head (the experimental-shoulder validation study)."""
 
 _RIG_MUSCLES = {"deltoid": ("deltoid_1", "deltoid_2"), "subscapularis": ("subscapularis",), "infraspinatus": ("infraspinatus",), "supraspinatus": ("supraspinatus",)}
 
@@ -365,7 +365,7 @@ def rig_weight(model: Model, *, weight_N: float = E1_WEIGHT_N, distance_m: float
 
 @dataclass
 class ExperimentalShoulder:
-    """Paper 003's rig at 90° abduction with the model (:func:`experimental_shoulder`)."""
+    """the experimental-shoulder validation study's rig at 90° abduction with the model (:func:`experimental_shoulder`)."""
 
     muscles: object  # DataFrame: predicted (rig load alone; rig load + arm weight) vs measured, per rig muscle
     rig_reaction_N: np.ndarray  # (3,) GH reaction the rig's forces imply, scapula ISB frame
@@ -377,7 +377,7 @@ class ExperimentalShoulder:
 
 
 def experimental_shoulder(model: Model, *, cap: GlenoidCap | None = None, options: Options | None = None) -> ExperimentalShoulder:
-    """The experimental shoulder of paper 003 (E1): prediction vs the rig's forces, and the rig's implied GH reaction.
+    """The experimental shoulder of the experimental-shoulder validation study: prediction vs the rig's forces, and the rig's implied GH reaction.
 
     Prediction: static optimisation (ideal GH) at 90° humerothoracic abduction in the frontal
     plane with the rig's 17.25 N weight, once with the model's gravity cancelled (the rig has
