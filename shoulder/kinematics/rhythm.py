@@ -110,6 +110,21 @@ def _default_model() -> Model:
     return load_model()
 
 
+def arm_posture(elevation, plane_deg, axial_rotation_deg, elbow_flexion_deg, forearm_pronation_deg, *, rhythm_degree: int = 1) -> np.ndarray:
+    """The angles (n, 11) of :data:`ANGLE_NAMES` of arm postures: humerothoracic ``elevation`` (n,) rad with the girdle
+    following :func:`girdle_rhythm`, the humerus's plane of elevation and axial rotation, elbow flexion and forearm
+    pronation (degrees, scalars or (n,))."""
+    e = np.atleast_1d(np.asarray(elevation, float))
+    angles = np.zeros((len(e), len(ANGLE_NAMES)))
+    angles[:, :6] = girdle_rhythm(e, degree=rhythm_degree)[0]
+    angles[:, ANGLE_NAMES.index("humerus_y")] = np.deg2rad(plane_deg)
+    angles[:, ANGLE_NAMES.index("humerus_x")] = -e  # ISB: elevation is a negative X rotation
+    angles[:, ANGLE_NAMES.index("humerus_yy")] = np.deg2rad(axial_rotation_deg)
+    angles[:, ANGLE_NAMES.index("elbow_flexion")] = np.deg2rad(elbow_flexion_deg)
+    angles[:, ANGLE_NAMES.index("forearm_pronation")] = np.deg2rad(forearm_pronation_deg)
+    return angles
+
+
 def abduction(
     start_deg: float = 13.0,
     stop_deg: float = 109.0,
@@ -154,15 +169,11 @@ def abduction(
     e = np.deg2rad(start_deg) + span * s
     de, dde = span * ds, span * dds
 
-    angles = np.zeros((n, len(ANGLE_NAMES)))
+    angles = arm_posture(e, plane_deg, axial_rotation_deg, elbow_flexion_deg, forearm_pronation_deg, rhythm_degree=rhythm_degree)
     rates, accelerations = np.zeros_like(angles), np.zeros_like(angles)
-    angles[:, :6], rates[:, :6], accelerations[:, :6] = girdle_rhythm(e, de, dde, degree=rhythm_degree)
+    _, rates[:, :6], accelerations[:, :6] = girdle_rhythm(e, de, dde, degree=rhythm_degree)
     hx = ANGLE_NAMES.index("humerus_x")
-    angles[:, ANGLE_NAMES.index("humerus_y")] = np.deg2rad(plane_deg)
-    angles[:, hx], rates[:, hx], accelerations[:, hx] = -e, -de, -dde  # ISB: elevation is a negative X rotation
-    angles[:, ANGLE_NAMES.index("humerus_yy")] = np.deg2rad(axial_rotation_deg)
-    angles[:, ANGLE_NAMES.index("elbow_flexion")] = np.deg2rad(elbow_flexion_deg)
-    angles[:, ANGLE_NAMES.index("forearm_pronation")] = np.deg2rad(forearm_pronation_deg)
+    rates[:, hx], accelerations[:, hx] = -de, -dde  # ISB: elevation is a negative X rotation
     source = f"shoulder.abduction(start_deg={start_deg}, stop_deg={stop_deg}, duration_s={duration_s}, rate_hz={rate_hz})"
     return motion_from_angles(model, t, angles, rates, accelerations, source=source)
 
@@ -197,14 +208,7 @@ def reference_postures(
     throughout an unloaded abduction (measured; docs/muscles.md, "Calibration").
     """
     grid = np.array(np.meshgrid(elevations_deg, planes_deg, axial_rotations_deg, elbow_flexions_deg, indexing="ij")).reshape(4, -1).T
-    e = np.deg2rad(grid[:, 0])
-    angles = np.zeros((len(grid), len(ANGLE_NAMES)))
-    angles[:, :6] = girdle_rhythm(e)[0]
-    angles[:, ANGLE_NAMES.index("humerus_y")] = np.deg2rad(grid[:, 1])
-    angles[:, ANGLE_NAMES.index("humerus_x")] = -e  # ISB: elevation is a negative X rotation
-    angles[:, ANGLE_NAMES.index("humerus_yy")] = np.deg2rad(grid[:, 2])
-    angles[:, ANGLE_NAMES.index("elbow_flexion")] = np.deg2rad(grid[:, 3])
-    angles[:, ANGLE_NAMES.index("forearm_pronation")] = np.deg2rad(forearm_pronation_deg)
+    angles = arm_posture(np.deg2rad(grid[:, 0]), grid[:, 1], grid[:, 2], grid[:, 3], forearm_pronation_deg)
     zeros = np.zeros_like(angles)
     source = (
         f"shoulder.kinematics.reference_postures: elevation {min(elevations_deg):g}-{max(elevations_deg):g} deg, "
