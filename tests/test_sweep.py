@@ -47,6 +47,16 @@ def _numbers(df):
     return df.drop(columns=["key", "status", "error"]).to_numpy(float)
 
 
+def _assert_same_figures(a, b):
+    """Two summaries of the same cases solved in other processes: every figure to 1e-9, but the largest equilibrium
+    residual, the solver's leftover below its 1e-6 N·m tolerance, whose value follows ProxSuite's path to it (which
+    varies with a process's memory layout: with the rim's inequality rows, by a few iterations; 6.8e-7 against
+    7.3e-7 seen): it is checked against that tolerance."""
+    residual = "largest_residual_Nm"
+    assert a[residual].max() <= 1e-6 and b[residual].max() <= 1e-6
+    np.testing.assert_allclose(_numbers(a.drop(columns=[residual])), _numbers(b.drop(columns=[residual])), rtol=1e-9, atol=1e-9)
+
+
 def test_spec_grid(spec_file):
     spec = sweep.read_spec(spec_file)
     assert len(spec.cases) == 8
@@ -74,12 +84,7 @@ def test_dask_two_workers_equals_serial(spec_file, serial, tmp_path):
     pids = {json.loads(p.read_text())["worker_pid"] for p in (tmp_path / "dask" / "cases").glob("*.json")}
     assert len(pids) == 2 and os.getpid() not in pids
     assert list(report.summary["key"]) == list(serial.summary["key"])
-    # The largest equilibrium residual is the solver's leftover below its 1e-6 N·m tolerance: ProxSuite's path to it
-    # varies with a process's memory layout (with the rim's inequality rows, by a few iterations), so its value is
-    # compared against the tolerance, and every other figure to 1e-9.
-    residual = "largest_residual_Nm"
-    assert report.summary[residual].max() <= 1e-6 and serial.summary[residual].max() <= 1e-6
-    np.testing.assert_allclose(_numbers(report.summary.drop(columns=[residual])), _numbers(serial.summary.drop(columns=[residual])), rtol=1e-9, atol=1e-9)
+    _assert_same_figures(report.summary, serial.summary)
 
 
 def test_killed_sweep_resumes_every_case_once(spec_file, serial, tmp_path):
@@ -105,7 +110,7 @@ def test_killed_sweep_resumes_every_case_once(spec_file, serial, tmp_path):
     assert sorted(computed + sorted(done)) == sorted(serial.summary["key"])
     assert all((cases / f"{k}.json").stat().st_mtime_ns == m for k, m in mtimes.items())  # finished ones untouched
     assert report.summary["key"].is_unique and len(report.summary) == 8
-    np.testing.assert_allclose(_numbers(report.summary), _numbers(serial.summary), rtol=1e-9, atol=1e-9)
+    _assert_same_figures(report.summary, serial.summary)
     again = sweep.run_sweep(spec_file, out, executor="serial", progress=False)
     assert again.computed == 0 and again.reused == 8
 
